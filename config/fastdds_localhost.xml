@@ -1,0 +1,60 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  Fast DDS 2.14 profile: keep every byte on this host.
+
+  Used through FASTRTPS_DEFAULT_PROFILES_FILE (the variable Fast DDS 2.x reads;
+  FASTDDS_DEFAULT_PROFILES_FILE is the Fast DDS 3.x name, set too for later
+  distributions). scripts/ros_env.sh and hsv_msgs_py.rosenv set both.
+
+  The builtin transports (SHM + UDPv4 on every interface) are replaced by:
+    - shared memory, which carries the data between processes on this host;
+    - UDPv4 bound to 127.0.0.1 only, which carries discovery and anything
+      shared memory cannot (e.g. samples larger than the SHM segment).
+  Together with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (no multicast, the
+  initial peer is 127.0.0.1) no locator on a non-loopback interface is ever
+  announced or used.
+
+  A file that does not parse is reported on stderr as "[XMLPARSER Error]" and
+  Fast DDS silently continues with its defaults: check for that line.
+-->
+<dds>
+  <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>shm_transport</transport_id>
+        <type>SHM</type>
+      </transport_descriptor>
+      <transport_descriptor>
+        <transport_id>udp_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
+      </transport_descriptor>
+    </transport_descriptors>
+
+    <!-- is_default_profile: rmw_fastrtps builds every participant from it. -->
+    <participant profile_name="hsv_localhost_only" is_default_profile="true">
+      <rtps>
+        <userTransports>
+          <transport_id>shm_transport</transport_id>
+          <transport_id>udp_loopback</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+        <builtin>
+          <discovery_config>
+            <!-- Participant announcement period (Fast DDS default 3 s). Measured here: a
+                 process that joins after the others' initial announcements often matches
+                 only at their next periodic one, i.e. up to 3 s late; at 0.5 s the worst
+                 case seen is 0.7 s. Cost: a few hundred bytes per participant per period,
+                 on loopback. -->
+            <leaseAnnouncement>
+              <sec>0</sec>
+              <nanosec>500000000</nanosec>
+            </leaseAnnouncement>
+          </discovery_config>
+        </builtin>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>

@@ -1,0 +1,175 @@
+"""Scenarios: one YAML file per run setup, and what each node needs derived from it.
+
+A scenario file (``hsv_bringup/scenarios/NAME.yaml`` or any path) holds the sections below;
+every key is validated (unknown keys and out-of-range values are rejected with the key's name),
+and ``--set section.key=value`` overrides any of them. :func:`node_configs` turns a scenario into
+the configuration of each node (the trim pitch φ0 for the reference, the b0 = a4 schedule for the
+observer, ...), the same for the offline runner and for the node graph.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Any, Iterable
+
+import yaml
+
+from hsv_msgs_py.config import ConfigError, from_mapping, param, parse_override, to_mapping
+from hsv_msgs_py.config import validate
+from hsv_controller.adrc import AdrcConfig
+from hsv_controller.backstepping import BacksteppingConfig
+from hsv_controller.core import LAWS, ControllerNodeConfig
+from hsv_eso.core import EsoNodeConfig
+from hsv_eso.eso import EsoConfig
+from hsv_plant.core import PlantNodeConfig
+from hsv_plant.dynamics import PlantConfig
+from hsv_plant.schedule import DesignConfig, DesignSchedule
+from hsv_plant.simulator import InitialCondition
+from hsv_plant.trim import trim
+from hsv_reference.core import ReferenceNodeConfig
+from hsv_reference.profiles import ReferenceConfig, make_profile
+
+CONTROLLERS = LAWS + ('none',)
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllersConfig:
+    """Both laws' settings; which one runs is chosen per run (``--controller``)."""
+
+    backstepping: BacksteppingConfig = param(BacksteppingConfig(), doc='eqs. (21)-(26)')
+    adrc: AdrcConfig = param(AdrcConfig(), doc='eq. (36)')
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    name: str = param('custom', doc='scenario name (shown in results)')
+    description: str = param('', doc='one line on what the scenario is for')
+    duration_s: float = param(150.0, unit='s', doc='simulated time', lo=0.0, lo_open=True,
+                              hi=1e5)
+    sample_rate_hz: float = param(100.0, unit='Hz', doc='loop rate (paper: 100)', lo=1.0,
+                                  hi=1e4)
+    initial: InitialCondition = param(InitialCondition(), doc='initial flight condition')
+    plant: PlantConfig = param(PlantConfig(), doc='vehicle, uncertainty, disturbance, noise')
+    design: DesignConfig = param(DesignConfig(), doc='design points and b0 source')
+    reference: ReferenceConfig = param(ReferenceConfig(), doc='pitch reference')
+    eso: EsoConfig = param(EsoConfig(), doc='extended state observer, eq. (15)')
+    controller: ControllersConfig = param(ControllersConfig(), doc='control laws')
+
+    def __post_init__(self) -> None:
+        validate(self)
+        from hsv_msgs_py.topics import sample_time_ns
+        try:
+            sample_time_ns(self.sample_rate_hz)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(to_mapping(self), sort_keys=False)
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.name[:-5] for p in resources.files('hsv_bringup').joinpath(
+        'scenarios').iterdir() if p.name.endswith('.yaml'))
+
+
+def _read_yaml(name_or_path: str) -> tuple[dict[str, Any], str]:
+    path = Path(name_or_path)
+    if name_or_path.endswith(('.yaml', '.yml')) or path.exists():
+        if not path.is_file():
+            raise ConfigError(f'scenario file {name_or_path} does not exist')
+        text, where = path.read_text(), str(path)
+    else:
+        res = resources.files('hsv_bringup').joinpath('scenarios', f'{name_or_path}.yaml')
+        if not res.is_file():
+            raise ConfigError(f'unknown scenario {name_or_path!r}: allowed '
+                              + ', '.join(scenario_names()) + ' or a path to a .yaml file')
+        text, where = res.read_text(), name_or_path
+    try:
+        data = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        line = f' line {mark.line + 1}' if mark is not None else ''
+        raise ConfigError(f'scenario {where}:{line} is not valid YAML') from None
+    if not isinstance(data, dict):
+        raise ConfigError(f'scenario {where} must be a mapping of sections')
+    return data, where
+
+
+def _set(data: dict[str, Any], key: str, value: Any) -> None:
+    node = data
+    *parents, leaf = key.split('.')
+    for p in parents:
+        child = node.setdefault(p, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f'override {key}: {p} is not a section')
+        node = child
+    node[leaf] = value
+
+
+def load_scenario(name_or_path: str, overrides: Iterable[str] = ()) -> Scenario:
+    """A scenario by shipped name or path, with ``key=value`` overrides applied."""
+    data, where = _read_yaml(name_or_path)
+    for text in overrides:
+        key, value = parse_override(text)
+        _set(data, key, value)
+    try:
+        return from_mapping(Scenario, data)
+    except ConfigError as exc:
+        raise ConfigError(f'scenario {where}: {exc}') from None
+
+
+@dataclasses.dataclass(frozen=True)
+class NodeConfigs:
+    """The configuration of every node of one run, derived from a scenario."""
+
+    plant: PlantNodeConfig
+    reference: ReferenceNodeConfig
+    eso: EsoNodeConfig
+    controller: ControllerNodeConfig | None
+    initial_pitch_rad: float
+    schedule: DesignSchedule
+
+
+def initial_pitch_rad(s: Scenario) -> float:
+    """φ0: the plant's initial pitch (its own trim for its mass and inertia when trimmed)."""
+    ic = s.initial
+    if not ic.trim:
+        return ic.flight_path_rad + ic.alpha_rad
+    tp = trim(ic.altitude_m, ic.speed_mps, ic.flight_path_rad, earth=s.plant.earth,
+              mass_scale=s.plant.mass_scale, inertia_scale=s.plant.inertia_scale)
+    return tp.pitch_rad
+
+
+def node_configs(s: Scenario, controller: str) -> NodeConfigs:
+    """Everything the nodes (or the offline runner) need for ``controller`` in scenario ``s``."""
+    if controller not in CONTROLLERS:
+        raise ConfigError(f'controller {controller!r} is not allowed: allowed '
+                          + ', '.join(CONTROLLERS))
+    phi0 = initial_pitch_rad(s)
+    profile = make_profile(s.reference, phi0)
+    schedule = DesignSchedule(s.design, s.initial, lambda t: profile.sample(t).phi_rad,
+                              earth=s.plant.earth, duration_s=s.duration_s)
+    b0 = schedule.b0_schedule()
+    wait_for = 'reference,eso,recorder' + (',controller' if controller != 'none' else '')
+    plant = PlantNodeConfig(sample_rate_hz=s.sample_rate_hz, duration_s=s.duration_s,
+                            initial=s.initial, plant=s.plant, b0=b0, wait_for_roles=wait_for)
+    ctrl = None if controller == 'none' else ControllerNodeConfig(
+        sample_rate_hz=s.sample_rate_hz, law=controller, backstepping=s.controller.backstepping,
+        adrc=s.controller.adrc)
+    return NodeConfigs(plant=plant,
+                       reference=ReferenceNodeConfig(reference=s.reference,
+                                                     initial_pitch_rad=phi0),
+                       eso=EsoNodeConfig(sample_rate_hz=s.sample_rate_hz, eso=s.eso, b0=b0),
+                       controller=ctrl, initial_pitch_rad=phi0, schedule=schedule)
+
+
+def run_info(s: Scenario, controller: str, source: str, describe: str) -> dict[str, Any]:
+    """The run description stored with every bag (YAML in custom_data)."""
+    return {'scenario': s.name, 'controller': controller, 'law': describe, 'source': source,
+            'duration_s': s.duration_s, 'sample_rate_hz': s.sample_rate_hz,
+            'fin_limit_deg': s.plant.fin_limit_deg,
+            'disturbance_amplitude_nm': s.plant.disturbance_amplitude_nm,
+            'mass_scale': s.plant.mass_scale, 'inertia_scale': s.plant.inertia_scale,
+            'initial_pitch_deg': math.degrees(initial_pitch_rad(s))}

@@ -1,0 +1,233 @@
+"""Validated, frozen configuration dataclasses shared by every package (ROS-free).
+
+Every configurable value in the project is a field of a frozen dataclass declared with
+:func:`param`, which records its unit, a one-line description and its allowed range. From that
+one declaration we get:
+
+* validation (:func:`validate`, called from ``__post_init__``) with a one-line error that names
+  the key, the bad value and what is allowed;
+* loading from YAML mappings that rejects unknown keys (:func:`from_mapping`);
+* flat ``a.b.c`` dictionaries for ROS parameters and command-line overrides
+  (:func:`flatten`, :func:`from_flat`), and the parameter descriptors the nodes declare.
+
+Names carry units (``_s``, ``_deg``, ``_radps`` ...). Person-facing angles are in degrees in the
+config; the math reads radians through properties of the dataclass.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from typing import Any, Mapping
+
+__all__ = ['ConfigError', 'param', 'validate', 'from_mapping', 'to_mapping', 'flatten',
+           'from_flat', 'field_specs', 'FieldSpec', 'parse_override']
+
+
+class ConfigError(ValueError):
+    """A configuration value or key is not allowed. The message is one line."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldSpec:
+    """What :func:`param` records about a field (also used for ROS parameter descriptors)."""
+
+    unit: str
+    doc: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple[str, ...] | None = None
+
+    def allowed(self) -> str:
+        """Human-readable allowed set, e.g. ``'(0, 10] s'`` or ``"one of 'a', 'b'"``."""
+        if self.choices is not None:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if self.lo is None and self.hi is None:
+            return 'any finite value' + (f' [{self.unit}]' if self.unit else '')
+        left = '(' if self.lo_open else '['
+        right = ')' if self.hi_open else ']'
+        lo = '-inf' if self.lo is None else f'{self.lo:g}'
+        hi = 'inf' if self.hi is None else f'{self.hi:g}'
+        if self.lo is None:
+            left = '('
+        if self.hi is None:
+            right = ')'
+        return f'{left}{lo}, {hi}{right}' + (f' {self.unit}' if self.unit else '')
+
+
+def param(default: Any, *, unit: str = '', doc: str, lo: float | None = None,
+          hi: float | None = None, lo_open: bool = False, hi_open: bool = False,
+          choices: tuple[str, ...] | None = None) -> Any:
+    """Declare a configuration field with unit, description and allowed range."""
+    spec = FieldSpec(unit=unit, doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
+                     choices=choices)
+    if dataclasses.is_dataclass(default):
+        return dataclasses.field(default_factory=lambda: default, metadata={'spec': spec})
+    return dataclasses.field(default=default, metadata={'spec': spec})
+
+
+def field_specs(cls: type) -> dict[str, FieldSpec]:
+    """The :class:`FieldSpec` of every field of ``cls`` declared with :func:`param`."""
+    return {f.name: f.metadata['spec'] for f in dataclasses.fields(cls) if 'spec' in f.metadata}
+
+
+def _field_types(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _check_number(path: str, value: Any, spec: FieldSpec) -> None:
+    if not math.isfinite(value):
+        raise ConfigError(f'{path} = {value!r} is not finite: allowed {spec.allowed()}')
+    bad = ((spec.lo is not None and (value < spec.lo or (spec.lo_open and value == spec.lo)))
+           or (spec.hi is not None and (value > spec.hi or (spec.hi_open and value == spec.hi))))
+    if bad:
+        raise ConfigError(f'{path} = {value!r} is out of range: allowed {spec.allowed()}')
+
+
+def validate(instance: Any, prefix: str = '') -> None:
+    """Check every :func:`param` field of a dataclass instance; raise :class:`ConfigError`."""
+    types = _field_types(type(instance))
+    for f in dataclasses.fields(instance):
+        spec = f.metadata.get('spec')
+        value = getattr(instance, f.name)
+        path = prefix + f.name
+        if spec is None or dataclasses.is_dataclass(value):
+            continue
+        hint = types[f.name]
+        if hint is bool:
+            if not isinstance(value, bool):
+                raise ConfigError(f'{path} = {value!r} is not a boolean: allowed true or false')
+        elif hint is str:
+            if not isinstance(value, str) or (spec.choices is not None
+                                              and value not in spec.choices):
+                raise ConfigError(f'{path} = {value!r} is not allowed: allowed {spec.allowed()}')
+        elif hint in (float, int):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f'{path} = {value!r} is not a number: allowed {spec.allowed()}')
+            if hint is int and not isinstance(value, int):
+                raise ConfigError(f'{path} = {value!r} is not an integer: '
+                                  f'allowed {spec.allowed()}')
+            _check_number(path, value, spec)
+        elif typing.get_origin(hint) is tuple:
+            if not isinstance(value, tuple):
+                raise ConfigError(f'{path} = {value!r} is not a list')
+            for i, item in enumerate(value):
+                if isinstance(item, bool) or not isinstance(item, (int, float)):
+                    raise ConfigError(f'{path}[{i}] = {item!r} is not a number: '
+                                      f'allowed {spec.allowed()}')
+                _check_number(f'{path}[{i}]', item, spec)
+
+
+def _coerce(path: str, hint: Any, value: Any) -> Any:
+    """Convert a YAML/CLI value to the field's type (int->float, list->tuple, nested)."""
+    if dataclasses.is_dataclass(hint):
+        if not isinstance(value, Mapping):
+            raise ConfigError(f'{path} = {value!r} must be a mapping of keys')
+        return from_mapping(hint, value, prefix=path + '.')
+    if hint is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if hint is float and isinstance(value, str):
+        # PyYAML (YAML 1.1) reads 1.5e6 as a string; accept plain numeric strings.
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    if typing.get_origin(hint) is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f'{path} = {value!r} must be a list')
+        (item_hint, *_rest) = typing.get_args(hint)
+        return tuple(float(v) if item_hint is float and isinstance(v, int)
+                     and not isinstance(v, bool) else v for v in value)
+    return value
+
+
+def from_mapping(cls: type, mapping: Mapping[str, Any], prefix: str = '') -> Any:
+    """Build a dataclass from a (nested) mapping; unknown keys are an error naming the key."""
+    types = _field_types(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    unknown = [k for k in mapping if k not in names]
+    if unknown:
+        raise ConfigError(f'unknown key {prefix}{unknown[0]!s}: allowed keys here are '
+                          + ', '.join(names))
+    kwargs = {k: _coerce(prefix + k, types[k], v) for k, v in mapping.items()}
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:
+        if prefix and not str(exc).startswith(prefix):
+            raise ConfigError(prefix + str(exc)) from None
+        raise
+
+
+def to_mapping(instance: Any) -> dict[str, Any]:
+    """Nested plain dict (tuples as lists) of a config dataclass, for YAML and bag metadata."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(instance):
+        value = getattr(instance, f.name)
+        if dataclasses.is_dataclass(value):
+            out[f.name] = to_mapping(value)
+        elif isinstance(value, tuple):
+            out[f.name] = list(value)
+        else:
+            out[f.name] = value
+    return out
+
+
+def flatten(instance: Any, prefix: str = '') -> dict[str, Any]:
+    """``{'a.b': value}`` for every leaf field (tuples as lists)."""
+    out: dict[str, Any] = {}
+    for key, value in to_mapping(instance).items():
+        out.update(_flatten_value(prefix + key, value))
+    return out
+
+
+def _flatten_value(path: str, value: Any) -> dict[str, Any]:
+    if isinstance(value, dict):
+        out: dict[str, Any] = {}
+        for k, v in value.items():
+            out.update(_flatten_value(f'{path}.{k}', v))
+        return out
+    return {path: value}
+
+
+def _unflatten(flat: Mapping[str, Any]) -> dict[str, Any]:
+    nested: dict[str, Any] = {}
+    for key, value in flat.items():
+        node = nested
+        *parents, leaf = key.split('.')
+        for p in parents:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f'key {key} conflicts with a value at {p}')
+        node[leaf] = value
+    return nested
+
+
+def from_flat(cls: type, flat: Mapping[str, Any], base: Any | None = None) -> Any:
+    """Build ``cls`` from ``{'a.b': value}`` pairs, on top of ``base`` (defaults if None)."""
+    merged = to_mapping(base) if base is not None else {}
+    _deep_update(merged, _unflatten(flat))
+    return from_mapping(cls, merged)
+
+
+def _deep_update(target: dict[str, Any], update: Mapping[str, Any]) -> None:
+    for k, v in update.items():
+        if isinstance(v, dict) and isinstance(target.get(k), dict):
+            _deep_update(target[k], v)
+        else:
+            target[k] = v
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse a ``key=value`` command-line override; the value is read as YAML (1.5, [1, 2])."""
+    import yaml
+
+    key, sep, raw = text.partition('=')
+    if not sep or not key.strip():
+        raise ConfigError(f'override {text!r} is not of the form key=value')
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError:
+        raise ConfigError(f'override {text!r}: value {raw!r} is not valid YAML') from None
+    return key.strip(), value

@@ -1,0 +1,126 @@
+"""Environment for ROS 2 processes that keeps all traffic on this host (ROS-free).
+
+Every ROS process of this project -- nodes, tests, benchmarks -- gets its environment from
+:func:`ros_environment` (Python) or ``scripts/ros_env.sh`` (shell); the two set the same
+variables:
+
+=================================  ==========================================================
+``ROS_DOMAIN_ID``                  the given id (one per parallel run; :func:`allocate_domain_id`)
+``ROS_AUTOMATIC_DISCOVERY_RANGE``  ``LOCALHOST``: no multicast, discovery peer 127.0.0.1
+``RMW_IMPLEMENTATION``             ``rmw_fastrtps_cpp``
+``FASTRTPS_DEFAULT_PROFILES_FILE`` ``<repo>/config/fastdds_localhost.xml`` (read by Fast DDS 2.x)
+``FASTDDS_DEFAULT_PROFILES_FILE``  the same file (the Fast DDS 3.x name)
+``RCUTILS_COLORIZED_OUTPUT``       ``0`` (no escape codes in captured logs)
+``PYTHONUNBUFFERED``               ``1`` (output lines arrive as they are printed)
+=================================  ==========================================================
+
+Variables that could send discovery traffic to another host (``ROS_STATIC_PEERS``,
+``ROS_DISCOVERY_SERVER``), the deprecated ``ROS_LOCALHOST_ONLY`` and Fast DDS's
+``FASTDDS_BUILTIN_TRANSPORTS`` (which would override the profile's transports) are removed.
+
+``HSV_FASTDDS_PROFILE`` (in ``base``, or in ``os.environ`` when no base is given) overrides
+the profile path.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+from pathlib import Path
+from typing import IO, Mapping
+
+__all__ = ['PROFILE_OVERRIDE_VAR', 'DOMAIN_ID_RANGE', 'LOCK_DIR', 'fastdds_profile_path',
+           'ros_environment', 'allocate_domain_id', 'release_domain_id']
+
+PROFILE_OVERRIDE_VAR = 'HSV_FASTDDS_PROFILE'
+PROFILE_RELPATH = Path('config') / 'fastdds_localhost.xml'
+
+# Ids handed out by allocate_domain_id. 0 is left to interactive use; with Fast DDS's default
+# port mapping, domains 0..101 fit below the Linux ephemeral port range.
+DOMAIN_ID_RANGE = range(1, 101)
+LOCK_DIR = Path('/tmp/hsv_domain_locks')
+
+# Set in the environment of every ROS process, besides ROS_DOMAIN_ID and the profile paths.
+FIXED_VARIABLES: Mapping[str, str] = {
+    'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+    'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp',
+    'RCUTILS_COLORIZED_OUTPUT': '0',
+    'PYTHONUNBUFFERED': '1',
+}
+# Removed from it: each could widen discovery beyond this host or bypass the profile.
+REMOVED_VARIABLES = ('ROS_STATIC_PEERS', 'ROS_DISCOVERY_SERVER', 'ROS_LOCALHOST_ONLY',
+                     'FASTDDS_BUILTIN_TRANSPORTS')
+
+# Lock files held by this process, by domain id. Holding the open file holds the flock.
+_held_locks: dict[int, IO[bytes]] = {}
+
+
+def fastdds_profile_path(env: Mapping[str, str] | None = None) -> Path:
+    """Return the Fast DDS XML profile: ``$HSV_FASTDDS_PROFILE`` or the repository's.
+
+    The repository's profile is found by walking up from this file, so it is found both in the
+    source tree (``<repo>/src/hsv_msgs_py/hsv_msgs_py/``) and in a colcon install space under
+    the repository (``<repo>/install/.../site-packages/hsv_msgs_py/``).
+    """
+    env = os.environ if env is None else env
+    override = env.get(PROFILE_OVERRIDE_VAR)
+    if override:
+        path = Path(override).expanduser().resolve()
+        if not path.is_file():
+            raise FileNotFoundError(f'{PROFILE_OVERRIDE_VAR}={override}: no such file')
+        return path
+    for parent in Path(__file__).resolve().parents:
+        candidate = parent / PROFILE_RELPATH
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(
+        f'{PROFILE_RELPATH} not found above {Path(__file__).resolve().parent}; '
+        f'set {PROFILE_OVERRIDE_VAR}')
+
+
+def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Return a copy of ``base`` (default ``os.environ``) set up for a localhost-only ROS run."""
+    if domain_id not in range(0, 102):
+        raise ValueError(f'domain_id={domain_id}: must be in 0..101')
+    env = dict(os.environ if base is None else base)
+    profile = str(fastdds_profile_path(env))
+    for name in REMOVED_VARIABLES:
+        env.pop(name, None)
+    env.update(FIXED_VARIABLES)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile
+    env['FASTDDS_DEFAULT_PROFILES_FILE'] = profile
+    return env
+
+
+def allocate_domain_id() -> int:
+    """Reserve a domain id no other process (or earlier call) holds, and return it.
+
+    The reservation is an exclusive ``flock`` on ``/tmp/hsv_domain_locks/<id>.lock``, kept by
+    an open file until :func:`release_domain_id` or the end of this process (the kernel drops
+    it even on SIGKILL, so a crash leaks nothing). Child processes do not inherit the lock;
+    they run inside the parent's reservation. ``scripts/ros_env.sh`` takes the same locks.
+    """
+    LOCK_DIR.mkdir(exist_ok=True)
+    # Start at a pid-dependent id so parallel runners rarely probe the same files.
+    start = os.getpid() % len(DOMAIN_ID_RANGE)
+    for offset in range(len(DOMAIN_ID_RANGE)):
+        domain_id = DOMAIN_ID_RANGE[(start + offset) % len(DOMAIN_ID_RANGE)]
+        if domain_id in _held_locks:
+            continue
+        lock_file = open(LOCK_DIR / f'{domain_id}.lock', 'ab')  # noqa: SIM115 (held open)
+        try:
+            fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock_file.close()
+            continue
+        _held_locks[domain_id] = lock_file
+        return domain_id
+    raise RuntimeError(f'all ROS domain ids {DOMAIN_ID_RANGE.start}..{DOMAIN_ID_RANGE.stop - 1} '
+                       f'are reserved (locks in {LOCK_DIR})')
+
+
+def release_domain_id(domain_id: int) -> None:
+    """Give back an id from :func:`allocate_domain_id` (no-op if this process does not hold it)."""
+    lock_file = _held_locks.pop(domain_id, None)
+    if lock_file is not None:
+        lock_file.close()  # closing the last descriptor drops the flock

@@ -1,0 +1,258 @@
+"""rclpy plumbing shared by every node: parameters from config dataclasses, readiness, main().
+
+Nodes stay thin: they declare their configuration dataclass as ROS parameters
+(:func:`declare_config`), build their ROS-free core from it, wire subscriptions to the core and
+publish the bytes the core returns. Lock-step: nodes compute in subscription callbacks and
+copy the sample's stamp; there is no loop timer. The only timers run on the steady (wall)
+clock, for readiness polling and watchdogs.
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+import typing
+from typing import Any, Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterType
+
+from hsv_msgs_py import config as C
+from hsv_msgs_py import topics as T
+
+EXIT_OK = 0
+EXIT_CONFIG = 2      # bad parameter / scenario value
+EXIT_LOOP = 3        # malformed or non-finite loop data, protocol violation
+EXIT_WATCHDOG = 4    # a loop topic went silent / start-up timed out
+
+
+class NodeFailure(RuntimeError):
+    """A node must stop with a one-line error and exit code ``code``."""
+
+    def __init__(self, message: str, code: int = EXIT_LOOP) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+_ARRAY_TYPES = {float: ParameterType.PARAMETER_DOUBLE_ARRAY,
+                int: ParameterType.PARAMETER_INTEGER_ARRAY}
+_SCALAR_TYPES = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
+                 bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING}
+
+
+def _leaves(cls: type, prefix: str = '') -> list[tuple[str, Any, C.FieldSpec | None, Any]]:
+    """(flat name, type hint, spec, default) of every leaf field of a config dataclass."""
+    hints = typing.get_type_hints(cls)
+    out = []
+    defaults = cls()
+    for f in dataclasses.fields(cls):
+        hint = hints[f.name]
+        default = getattr(defaults, f.name)
+        if dataclasses.is_dataclass(hint):
+            out.extend(_leaves(hint, f'{prefix}{f.name}.'))
+        else:
+            out.append((prefix + f.name, hint, f.metadata.get('spec'), default))
+    return out
+
+
+def _descriptor(name: str, hint: Any, spec: C.FieldSpec | None) -> ParameterDescriptor:
+    desc = ParameterDescriptor(name=name)
+    if spec is not None:
+        desc.description = f'{spec.doc} [{spec.unit or "-"}]; allowed {spec.allowed()}'
+        closed = (spec.lo is not None and spec.hi is not None and not spec.lo_open
+                  and not spec.hi_open)
+        if closed and hint is float:
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.lo), to_value=float(spec.hi), step=0.0)]
+        elif closed and hint is int:
+            desc.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi),
+                                               step=1)]
+    if typing.get_origin(hint) is tuple:
+        desc.type = _ARRAY_TYPES[typing.get_args(hint)[0]]
+    else:
+        desc.type = _SCALAR_TYPES[hint]
+    return desc
+
+
+def declare_config(node: Node, cls: type) -> Any:
+    """Declare every field of ``cls`` as a ROS parameter and build the validated config.
+
+    Raises :class:`NodeFailure` (exit code 2) with a one-line message naming the parameter,
+    its value and what is allowed.
+    """
+    values: dict[str, Any] = {}
+    for name, hint, spec, default in _leaves(cls):
+        desc = _descriptor(name, hint, spec)
+        value = list(default) if isinstance(default, tuple) else default
+        try:
+            param = node.declare_parameter(name, value, desc)
+        except Exception as exc:  # rclpy: InvalidParameterValueException, type mismatch ...
+            allowed = spec.allowed() if spec else 'see the descriptor'
+            raise NodeFailure(f'parameter {name}: {_first_line(exc)} (allowed {allowed})',
+                              EXIT_CONFIG) from None
+        v = param.value
+        values[name] = tuple(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist') else v
+    try:
+        return C.from_flat(cls, values)
+    except C.ConfigError as exc:
+        raise NodeFailure(f'parameter {exc}', EXIT_CONFIG) from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+class ReadyGate:
+    """Publishes the node's ``role`` on ``hsv/run/ready`` once its endpoints are all matched.
+
+    ``publishers`` maps each publisher to the number of subscriptions it must see, and
+    ``subscriptions`` each subscription to the number of publishers. Call :meth:`poll` from
+    :meth:`HsvNode.poll` (it checks at most every 20 ms of wall time).
+    """
+
+    def __init__(self, node: Node, publishers: Sequence[tuple[Any, int]],
+                 subscriptions: Sequence[tuple[Any, int]], role: str,
+                 on_ready: Callable[[], None] | None = None) -> None:
+        from std_msgs.msg import String
+
+        self._pubs = list(publishers)
+        self._subs = list(subscriptions)
+        self._on_ready = on_ready
+        self._ready_pub = node.create_publisher(String, T.READY.name,
+                                                T.qos_profile(T.READY.qos))
+        self._msg = String(data=role)
+        self.ready = False
+        self._next_check = 0.0
+
+    def missing(self) -> list[str]:
+        out = [f'{p.topic_name} has {p.get_subscription_count()}/{n} subscribers'
+               for p, n in self._pubs if p.get_subscription_count() < n]
+        out += [f'{s.topic_name} has {s.get_publisher_count()}/{n} publishers'
+                for s, n in self._subs if s.get_publisher_count() < n]
+        return out
+
+    def poll(self) -> None:
+        now = time.monotonic()
+        if self.ready or now < self._next_check:
+            return
+        self._next_check = now + 0.02
+        if self.missing():
+            return
+        self.ready = True
+        self._ready_pub.publish(self._msg)
+        if self._on_ready is not None:
+            self._on_ready()
+
+
+class StampSync:
+    """Pairs one message per input for the same stamp and calls back once all are there.
+
+    Lock-step means at most one stamp is in flight; a stamp at or before the last one handled,
+    or a second message of one input for the same stamp, is a protocol violation.
+    """
+
+    def __init__(self, inputs: Sequence[str], callback: Callable[..., None]) -> None:
+        self._inputs = tuple(inputs)
+        self._callback = callback
+        self._pending: dict[int, dict[str, Any]] = {}
+        self._last_ns = -1
+
+    def put(self, name: str, topic: str, msg: Any) -> None:
+        t_ns = T.msg_stamp_ns(msg)
+        if t_ns <= self._last_ns:
+            raise NodeFailure(f'out-of-order message on {topic}: stamp t = {T.seconds(t_ns):.6f} '
+                              f's after t = {T.seconds(self._last_ns):.6f} s was handled')
+        slot = self._pending.setdefault(t_ns, {})
+        if name in slot:
+            raise NodeFailure(f'duplicate message on {topic} for t = {T.seconds(t_ns):.6f} s')
+        slot[name] = msg
+        if len(slot) == len(self._inputs):
+            del self._pending[t_ns]
+            self._last_ns = t_ns
+            self._callback(t_ns, *(slot[n] for n in self._inputs))
+
+
+def loop_qos() -> Any:
+    return T.qos_profile(T.QOS_LOOP)
+
+
+class HsvNode(Node):
+    """A node whose callbacks never raise: failures and completion are flags :func:`run_node`
+    checks between events (an exception escaping an rclpy callback prints a FATAL traceback,
+    and the EventsExecutor cannot be stopped from inside a callback)."""
+
+    def __init__(self, name: str, **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.failure: NodeFailure | None = None
+        self.finished = False
+
+    def fail(self, message: str, code: int = EXIT_LOOP) -> None:
+        if self.failure is None:
+            self.failure = NodeFailure(message, code)
+
+    def guard(self, fn: Callable[..., None]) -> Callable[..., None]:
+        """Wrap a callback: LoopDataError/NodeFailure/ValueError become :attr:`failure`."""
+        def wrapped(*args: Any) -> None:
+            if self.failure is not None or self.finished:
+                return
+            try:
+                fn(*args)
+            except NodeFailure as exc:
+                self.failure = exc
+            except (T.LoopDataError, ValueError) as exc:
+                self.fail(str(exc), EXIT_LOOP)
+        return wrapped
+
+    def poll(self) -> None:
+        """Wall-clock housekeeping, called between executor events (override)."""
+
+    def close(self) -> None:
+        """Release resources on every exit path (override)."""
+
+
+def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None) -> int:
+    """The Jazzy main: init, spin an EventsExecutor, clean exit on Ctrl-C / SIGTERM.
+
+    The executor is driven with ``spin_once`` so that SIGINT/SIGTERM, :attr:`HsvNode.failure`
+    and :attr:`HsvNode.finished` are seen between events (``EventsExecutor.spin()`` does not
+    return on a signal in this rclpy). Returns the exit code: 0 on a clean external shutdown
+    or when the node finished, the failure's code (one-line error on stderr) otherwise.
+    """
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=args)
+    node = None
+    code = EXIT_OK
+    try:
+        node = factory()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and node.failure is None and not node.finished:
+            executor.spin_once(timeout_sec=0.1)
+            node.poll()
+        if node.failure is not None:
+            raise node.failure
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except NodeFailure as exc:
+        name = node.get_name() if node is not None else _node_name(args)
+        print(f'{name}: error: {exc}', file=sys.stderr, flush=True)
+        code = exc.code
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _node_name(args: Sequence[str] | None) -> str:
+    argv = list(args if args is not None else sys.argv)
+    for a in argv:
+        if a.startswith('__node:='):
+            return a.split(':=', 1)[1]
+    return 'node'

@@ -1,0 +1,358 @@
+"""The topic contract of the HSV pitch loop: names, standard message types, QoS, conversions.
+
+Declared once, here; every node, the offline runner, the recorder and the bag tools use it.
+This module imports no rclpy at import time (QoS profiles are built by :func:`qos_profile`).
+
+Conventions on the wire
+-----------------------
+* SI units and radians. The pitch-plane convention of the paper (pitch φ, flight-path θ,
+  α = φ − θ, positive nose-up; positive fin deflection gives a nose-up moment) is an aerospace
+  convention, not REP-103's body frame; ``frame_id`` is empty on every message.
+* Every loop message carries ``header.stamp`` = the simulated time of the sample it belongs to:
+  ``t_k = k · T`` as an exact integer number of nanoseconds (:func:`stamp_ns`).
+* Named vectors: a ``sensor_msgs/JointState`` whose ``name[i]`` is a field name with its unit
+  suffix and ``position[i]`` its value (``velocity``/``effort`` empty) carries records that have
+  no better standard type (true state, ESO estimate, controller internals). It is the one
+  standard message with a header and named float64 fields.
+
+Encoding
+--------
+Publishers send pre-serialized CDR built from a fixed per-topic template (:class:`JointStateCodec`
+and friends): the same bytes come from the node graph and the offline runner, and encoding costs
+about a microsecond instead of ~20 µs for building and serializing an rclpy message. A test checks
+that rclpy deserializes every template to the intended message.
+"""
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+NS_PER_S = 1_000_000_000
+
+# --------------------------------------------------------------------------------------------
+# Time
+
+
+def stamp_ns(step: int, sample_time_ns: int) -> int:
+    """Stamp of sample ``step``: exactly ``step * T`` in integer nanoseconds."""
+    return step * sample_time_ns
+
+
+def seconds(t_ns: int) -> float:
+    """The one conversion from a stamp to seconds used by every node and the offline runner."""
+    return t_ns / NS_PER_S
+
+
+def sample_time_ns(sample_rate_hz: float) -> int:
+    """Sample period in integer nanoseconds; the rate must divide 1e9 ns exactly."""
+    period = round(NS_PER_S / sample_rate_hz)
+    if period <= 0 or abs(period * sample_rate_hz - NS_PER_S) > 1e-6 * NS_PER_S:
+        raise ValueError(f'sample_rate_hz = {sample_rate_hz!r} does not give a whole number of '
+                         'nanoseconds per sample: allowed rates divide 1e9 ns (e.g. 50, 100, 200)')
+    return period
+
+
+# --------------------------------------------------------------------------------------------
+# CDR templates (little-endian XCDR1, as rmw_fastrtps_cpp writes them)
+
+
+class _CdrTemplate:
+    """Builds a message's bytes once, remembering where the variable numbers go."""
+
+    def __init__(self) -> None:
+        self.buf = bytearray(b'\x00\x01\x00\x00')  # encapsulation: CDR little-endian
+
+    def _align(self, n: int) -> None:
+        self.buf += b'\x00' * ((-(len(self.buf) - 4)) % n)
+
+    def u32(self, value: int) -> int:
+        self._align(4)
+        off = len(self.buf)
+        self.buf += struct.pack('<I', value)
+        return off
+
+    def string(self, text: str) -> None:
+        data = text.encode() + b'\x00'
+        self.u32(len(data))
+        self.buf += data
+
+    def strings(self, texts: Sequence[str]) -> None:
+        self.u32(len(texts))
+        for t in texts:
+            self.string(t)
+
+    def doubles(self, n: int) -> int:
+        """A sequence<double> of ``n`` placeholders; returns the offset of the first one."""
+        self.u32(n)
+        if n:
+            self._align(8)
+        off = len(self.buf)
+        self.buf += b'\x00' * (8 * n)
+        return off
+
+    def header(self, frame_id: str = '') -> int:
+        """std_msgs/Header; returns the offset of the stamp."""
+        off = self.u32(0)        # builtin_interfaces/Time.sec (int32)
+        self.u32(0)              # .nanosec (uint32)
+        self.string(frame_id)
+        return off
+
+
+_STAMP = struct.Struct('<iI')
+
+
+def _pack_stamp(buf: bytearray, off: int, t_ns: int) -> None:
+    sec, nsec = divmod(t_ns, NS_PER_S)
+    _STAMP.pack_into(buf, off, sec, nsec)
+
+
+class JointStateCodec:
+    """sensor_msgs/JointState with fixed names and fixed position/velocity/effort lengths."""
+
+    type_name = 'sensor_msgs/msg/JointState'
+
+    def __init__(self, names: Sequence[str], n_position: int, n_velocity: int = 0,
+                 n_effort: int = 0) -> None:
+        tpl = _CdrTemplate()
+        self._stamp_off = tpl.header()
+        tpl.strings(list(names))
+        self._pos = (tpl.doubles(n_position), struct.Struct(f'<{n_position}d'))
+        self._vel = (tpl.doubles(n_velocity), struct.Struct(f'<{n_velocity}d'))
+        self._eff = (tpl.doubles(n_effort), struct.Struct(f'<{n_effort}d'))
+        self._template = bytes(tpl.buf)
+        self.names = tuple(names)
+
+    def encode(self, t_ns: int, position: Sequence[float], velocity: Sequence[float] = (),
+               effort: Sequence[float] = ()) -> bytes:
+        buf = bytearray(self._template)
+        _pack_stamp(buf, self._stamp_off, t_ns)
+        for (off, fmt), values in ((self._pos, position), (self._vel, velocity),
+                                   (self._eff, effort)):
+            if fmt.size:
+                fmt.pack_into(buf, off, *values)
+        return bytes(buf)
+
+
+class PitchTrajectoryCodec:
+    """trajectory_msgs/JointTrajectory with one joint and one point (position, rate, accel)."""
+
+    type_name = 'trajectory_msgs/msg/JointTrajectory'
+
+    def __init__(self, joint: str) -> None:
+        tpl = _CdrTemplate()
+        self._stamp_off = tpl.header()
+        tpl.strings([joint])
+        tpl.u32(1)                                  # one JointTrajectoryPoint
+        self._offs = (tpl.doubles(1), tpl.doubles(1), tpl.doubles(1))  # pos, vel, acc
+        tpl.doubles(0)                              # effort
+        tpl.u32(0)                                  # time_from_start.sec
+        tpl.u32(0)                                  # time_from_start.nanosec
+        self._template = bytes(tpl.buf)
+
+    def encode(self, t_ns: int, position: float, velocity: float, acceleration: float) -> bytes:
+        buf = bytearray(self._template)
+        _pack_stamp(buf, self._stamp_off, t_ns)
+        for off, v in zip(self._offs, (position, velocity, acceleration)):
+            struct.pack_into('<d', buf, off, v)
+        return bytes(buf)
+
+
+class ClockCodec:
+    """rosgraph_msgs/Clock."""
+
+    type_name = 'rosgraph_msgs/msg/Clock'
+
+    def encode(self, t_ns: int) -> bytes:
+        buf = bytearray(12)
+        buf[1] = 1
+        _pack_stamp(buf, 4, t_ns)
+        return bytes(buf)
+
+
+def stamp_of(raw: bytes) -> int:
+    """Stamp in ns of a serialized message whose first field is a Time (Header or Clock)."""
+    sec, nsec = _STAMP.unpack_from(raw, 4)
+    return sec * NS_PER_S + nsec
+
+
+# --------------------------------------------------------------------------------------------
+# The topics
+
+QOS_LOOP = 'loop'      # RELIABLE, KEEP_ALL, VOLATILE: lock-step loop data, nothing may drop
+QOS_CLOCK = 'clock'    # RELIABLE, KEEP_LAST 100, VOLATILE: /clock, readable best-effort too
+QOS_LATCHED = 'latched'  # RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL: readiness / run status
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the contract (``fields`` = joint or named-vector field names)."""
+
+    name: str
+    type_name: str
+    qos: str
+    publisher: str
+    subscribers: tuple[str, ...]
+    fields: tuple[str, ...]
+    doc: str
+    on_loop: bool = True
+
+
+PITCH_JOINT = 'pitch'
+FIN_JOINT = 'elevator'
+
+TRUE_STATE_FIELDS = (
+    'speed_mps', 'flight_path_rad', 'altitude_m', 'pitch_rate_radps', 'pitch_rad', 'alpha_rad',
+    'dynamic_pressure_pa', 'mach', 'disturbance_moment_nm', 'pitch_accel_radps2',
+    'lumped_disturbance_radps2', 'fin_applied_rad', 'b0_radps2',
+)
+ESTIMATE_FIELDS = ('x1_hat_rad', 'x2_hat_radps', 'f_hat_radps2', 'b0_radps2')
+
+CLOCK = Topic('/clock', ClockCodec.type_name, QOS_CLOCK, 'plant', ('all nodes', 'recorder'),
+              (), 'simulated time t_k; ticks once per sample, before the sample\'s data',
+              on_loop=False)
+MEASURED = Topic(
+    'hsv/measured', JointStateCodec.type_name, QOS_LOOP, 'plant',
+    ('eso', 'reference', 'controller', 'recorder'), (PITCH_JOINT, FIN_JOINT),
+    'sensors at t_k: position = [pitch φ rad, applied fin σ(δ)δ rad over [t_k−1, t_k]]; '
+    'velocity = [pitch rate ω rad/s, fin rate rad/s]')
+TRUE_STATE = Topic(
+    'hsv/true_state', JointStateCodec.type_name, QOS_LOOP, 'plant', ('eso', 'recorder'),
+    TRUE_STATE_FIELDS,
+    'named vector: full true state at t_k, incl. the true lumped disturbance f of eq. (7)-(8) '
+    'as the ESO with input gain b0 sees it (left limit at t_k)')
+REFERENCE = Topic(
+    'hsv/reference', PitchTrajectoryCodec.type_name, QOS_LOOP, 'reference',
+    ('controller', 'recorder'), (PITCH_JOINT,),
+    'reference at t_k, one point: positions [φ_r rad], velocities [φ̇_r rad/s], '
+    'accelerations [φ̈_r rad/s²]')
+ESTIMATE = Topic(
+    'hsv/eso/estimate', JointStateCodec.type_name, QOS_LOOP, 'eso', ('controller', 'recorder'),
+    ESTIMATE_FIELDS,
+    'named vector: ESO (eq. 15) estimates x̂1 ≈ φ, x̂2 ≈ ω, f̂ = x̂3 ≈ f at t_k, and the input '
+    'gain b0 (= a4) the observer used')
+FIN_CMD = Topic(
+    'hsv/fin_cmd', JointStateCodec.type_name, QOS_LOOP, 'controller', ('plant', 'recorder'),
+    (FIN_JOINT,),
+    'fin command δ_z for [t_k, t_k+1]: position = [δ rad], unsaturated (the plant applies '
+    'σ(δ)δ, eq. 9)')
+INTERNALS = Topic(
+    'hsv/controller/internals', JointStateCodec.type_name, QOS_LOOP, 'controller',
+    ('recorder',), (),
+    'named vector: control-law internals at t_k (fields depend on the law, see '
+    'hsv_controller)', on_loop=False)
+READY = Topic('hsv/run/ready', 'std_msgs/msg/String', QOS_LATCHED, 'every node', ('plant',),
+              (), 'node name, published once all of the node\'s endpoints are matched',
+              on_loop=False)
+
+RECORDED = (CLOCK, MEASURED, TRUE_STATE, REFERENCE, ESTIMATE, FIN_CMD, INTERNALS)
+LOOP = tuple(t for t in RECORDED if t.on_loop)
+BY_NAME = {t.name: t for t in RECORDED}
+
+MEASURED_CODEC = JointStateCodec(MEASURED.fields, 2, 2)
+TRUE_STATE_CODEC = JointStateCodec(TRUE_STATE_FIELDS, len(TRUE_STATE_FIELDS))
+ESTIMATE_CODEC = JointStateCodec(ESTIMATE_FIELDS, len(ESTIMATE_FIELDS))
+FIN_CMD_CODEC = JointStateCodec(FIN_CMD.fields, 1)
+REFERENCE_CODEC = PitchTrajectoryCodec(PITCH_JOINT)
+CLOCK_CODEC = ClockCodec()
+
+
+def qos_profile(kind: str) -> Any:
+    """The rclpy QoSProfile for a contract QoS name (imports rclpy lazily)."""
+    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+    if kind == QOS_LOOP:
+        return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+    if kind == QOS_CLOCK:
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+    if kind == QOS_LATCHED:
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    raise ValueError(f'unknown QoS kind {kind!r}: allowed {QOS_LOOP}, {QOS_CLOCK}, {QOS_LATCHED}')
+
+
+def message_class(type_name: str) -> Any:
+    """The rclpy message class for 'pkg/msg/Name' (imports lazily)."""
+    import importlib
+
+    pkg, _, cls = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), cls)
+
+
+# --------------------------------------------------------------------------------------------
+# Decoding (works on rclpy and rosbags message objects alike: same field names)
+
+
+class LoopDataError(ValueError):
+    """A loop message is malformed or carries a non-finite value (names topic, field, step)."""
+
+
+def msg_stamp_ns(msg: Any) -> int:
+    stamp = msg.header.stamp
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def _finite(topic: str, field: str, value: float, t_ns: int) -> float:
+    if not math.isfinite(value):
+        raise LoopDataError(f'non-finite value on {topic}: {field} = {value!r} at '
+                            f't = {seconds(t_ns):.6f} s')
+    return float(value)
+
+
+def named_values(topic: Topic, msg: Any, fields: Sequence[str] | None = None) -> dict[str, float]:
+    """Fields of a named-vector JointState as a dict, checked finite."""
+    t_ns = msg_stamp_ns(msg)
+    names = list(msg.name)
+    values = list(msg.position)
+    if len(names) != len(values):
+        raise LoopDataError(f'malformed {topic.name} at t = {seconds(t_ns):.6f} s: '
+                            f'{len(names)} names but {len(values)} positions')
+    out = {n: _finite(topic.name, n, v, t_ns) for n, v in zip(names, values)}
+    for f in (fields if fields is not None else topic.fields):
+        if f not in out:
+            raise LoopDataError(f'malformed {topic.name} at t = {seconds(t_ns):.6f} s: '
+                                f'field {f} missing (have {", ".join(names)})')
+    return out
+
+
+def joint_value(topic: Topic, msg: Any, joint: str, array: str = 'position') -> float:
+    """``msg.<array>[index of joint]`` of a JointState, checked present and finite."""
+    t_ns = msg_stamp_ns(msg)
+    names = list(msg.name)
+    values = getattr(msg, array)
+    try:
+        value = values[names.index(joint)]
+    except (ValueError, IndexError):
+        raise LoopDataError(f'malformed {topic.name} at t = {seconds(t_ns):.6f} s: no '
+                            f'{array} for joint {joint!r} (names {names})') from None
+    return _finite(topic.name, f'{array}[{joint}]', value, t_ns)
+
+
+def reference_values(msg: Any) -> tuple[float, float, float]:
+    """(φ_r, φ̇_r, φ̈_r) of a reference message, checked finite."""
+    t_ns = msg_stamp_ns(msg)
+    try:
+        point = msg.points[0]
+        vals = (point.positions[0], point.velocities[0], point.accelerations[0])
+    except IndexError:
+        raise LoopDataError(f'malformed {REFERENCE.name} at t = {seconds(t_ns):.6f} s: '
+                            'need one point with positions, velocities, accelerations') from None
+    names = ('positions[0]', 'velocities[0]', 'accelerations[0]')
+    return tuple(_finite(REFERENCE.name, n, v, t_ns) for n, v in zip(names, vals))  # type: ignore
+
+
+def topic_table_markdown() -> str:
+    """The README's topic table, generated from the contract."""
+    rows = ['| topic | type | QoS | publisher | subscribers | content (SI, rad) |',
+            '|---|---|---|---|---|---|']
+    for t in RECORDED + (READY,):
+        rows.append(f'| `{t.name}` | `{t.type_name}` | {t.qos} | {t.publisher} | '
+                    f'{", ".join(t.subscribers)} | {t.doc}'
+                    + (f'; fields: {", ".join(t.fields)}' if t.fields and t.type_name.endswith(
+                        'JointState') and len(t.fields) > 2 else '') + ' |')
+    return '\n'.join(rows)

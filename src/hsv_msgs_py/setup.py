@@ -1,0 +1,21 @@
+from setuptools import setup
+
+package_name = 'hsv_msgs_py'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=[package_name],
+    package_data={package_name: []},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools', 'pyyaml'],
+    zip_safe=True,
+    maintainer='HSV GNC team',
+    maintainer_email='gnc@example.com',
+    description='Topic contract (names, standard message types, QoS, conversions) and shared ROS-free config helpers for the HSV pitch autopilot.',
+    license='Apache-2.0',
+    entry_points={'console_scripts': []},
+)

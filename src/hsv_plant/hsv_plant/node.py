@@ -1,0 +1,85 @@
+"""Plant simulator node: owns /clock and steps the vehicle in lock-step (thin plumbing).
+
+Start-up: waits until its own endpoints are matched and every role in ``wait_for_roles`` has
+announced itself on ``hsv/run/ready``, then publishes sample 0. For each ``hsv/fin_cmd``
+stamped with the current t_k it integrates to t_k+1 and publishes the next sample; after the
+final sample it idles until shut down. There is no loop timer.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from hsv_msgs_py import topics as T
+from hsv_msgs_py.rosnode import (EXIT_LOOP, EXIT_WATCHDOG, HsvNode, ReadyGate, declare_config,
+                                 loop_qos, run_node)
+
+from hsv_plant.core import PlantCore, PlantNodeConfig
+
+class PlantNode(HsvNode):
+    def __init__(self) -> None:
+        super().__init__('plant')
+        cfg = declare_config(self, PlantNodeConfig)
+        self.core = PlantCore(cfg)
+        self.clock_pub = self.create_publisher(Clock, T.CLOCK.name, T.qos_profile(T.QOS_CLOCK))
+        self.true_pub = self.create_publisher(JointState, T.TRUE_STATE.name, loop_qos())
+        self.meas_pub = self.create_publisher(JointState, T.MEASURED.name, loop_qos())
+        self.fin_sub = self.create_subscription(JointState, T.FIN_CMD.name,
+                                                self.guard(self.on_fin_cmd), loop_qos())
+        self.ready_sub = self.create_subscription(String, T.READY.name, self.on_ready,
+                                                  T.qos_profile(T.READY.qos))
+        true_subs = 1 + (cfg.b0.source == 'live')   # recorder (+ ESO for live b0)
+        self.gate = ReadyGate(self, [(self.clock_pub, 1), (self.true_pub, true_subs),
+                                     (self.meas_pub, cfg.measured_subscribers)],
+                              [(self.fin_sub, 1)], role='plant')
+        self.waiting = {r.strip() for r in cfg.wait_for_roles.split(',') if r.strip()}
+        self.timeout_s = cfg.startup_timeout_s
+        self.started_wall = time.monotonic()
+        self.running = False
+
+    def on_ready(self, msg: String) -> None:
+        self.waiting.discard(msg.data)
+
+    def poll(self) -> None:
+        if self.running:
+            return
+        self.gate.poll()
+        if self.gate.ready and not self.waiting:
+            self.running = True
+            self.get_logger().info('all nodes ready: starting at t = 0')
+            self.publish_sample()
+        elif time.monotonic() - self.started_wall > self.timeout_s:
+            missing = self.gate.missing() + [f'no ready from {r}' for r in sorted(self.waiting)]
+            self.fail(f'start-up timed out after {self.timeout_s:g} s: ' + '; '.join(missing),
+                      EXIT_WATCHDOG)
+
+    def publish_sample(self) -> None:
+        out = self.core.outputs()
+        self.clock_pub.publish(out.clock_raw)
+        self.true_pub.publish(out.true_state_raw)
+        self.meas_pub.publish(out.measured_raw)
+        for warning in self.core.new_warnings():
+            self.get_logger().warning(warning)
+
+    def on_fin_cmd(self, msg: JointState) -> None:
+        t_ns = T.msg_stamp_ns(msg)
+        if not self.running or t_ns != self.core.t_ns:
+            self.fail(f'{T.FIN_CMD.name} stamped t = {T.seconds(t_ns):.6f} s while the plant is '
+                      f'at t = {T.seconds(self.core.t_ns):.6f} s (step {self.core.k})', EXIT_LOOP)
+            return
+        if self.core.done:
+            return
+        self.core.apply(T.joint_value(T.FIN_CMD, msg, T.FIN_JOINT))
+        self.publish_sample()
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(PlantNode, args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,21 @@
+from setuptools import setup
+
+package_name = 'hsv_plant'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=[package_name],
+    package_data={package_name: []},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools', 'numpy', 'scipy', 'ambiance', 'hsv_msgs_py'],
+    zip_safe=True,
+    maintainer='HSV GNC team',
+    maintainer_email='gnc@example.com',
+    description='Winged-cone hypersonic vehicle pitch-plane plant: model, trim, linearisation, design schedule, simulator node.',
+    license='Apache-2.0',
+    entry_points={'console_scripts': ['plant_node = hsv_plant.node:main', 'hsv-trim = hsv_plant.cli:main']},
+)

@@ -1,0 +1,37 @@
+"""Reference node: publishes φ_r, φ̇_r, φ̈_r for every sample the plant announces (thin plumbing)."""
+from __future__ import annotations
+
+import sys
+
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from hsv_msgs_py import topics as T
+from hsv_msgs_py.rosnode import HsvNode, ReadyGate, declare_config, loop_qos, run_node
+
+from hsv_reference.core import ReferenceCore, ReferenceNodeConfig
+
+
+class ReferenceNode(HsvNode):
+    def __init__(self) -> None:
+        super().__init__('reference')
+        self.core = ReferenceCore(declare_config(self, ReferenceNodeConfig))
+        self.pub = self.create_publisher(JointTrajectory, T.REFERENCE.name, loop_qos())
+        self.sub = self.create_subscription(JointState, T.MEASURED.name,
+                                            self.guard(self.on_measured), loop_qos())
+        self.gate = ReadyGate(self, [(self.pub, len(T.REFERENCE.subscribers))], [(self.sub, 1)],
+                              role='reference')
+
+    def on_measured(self, msg: JointState) -> None:
+        self.pub.publish(self.core.on_sample(T.msg_stamp_ns(msg)).raw)
+
+    def poll(self) -> None:
+        self.gate.poll()
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(ReferenceNode, args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,158 @@
+"""GA re-tuning of the ADRC gains: model discretisation, cost, determinism, shipped table."""
+import math
+
+import numpy as np
+import pytest
+
+from hsv_controller.gains import load_gain_table, shipped_table_path
+from hsv_controller.tuning import (PAPER_FEATURE_TIMES_S, PitchModel, TuningConfig,
+                                   closed_loop_matrix, main, model_from_meta, plant_models, prepare,
+                                   spectral_radius, step_metrics, table_costs, tune_point,
+                                   tuning_cost, _loop_step)
+from hsv_eso.eso import EsoState
+from hsv_plant.linearize import linear_coefficients
+from hsv_plant.trim import trim
+
+T_S = 0.01
+ROUNDING_TOL = 1e-12          # a handful of float operations
+EXPM_TOL = 1e-12              # scipy expm of a 4x4 nilpotent-ish matrix: rounding only
+# The stored costs are recomputed by the same float loop; a tolerance above pure rounding
+# lets harmless reorderings in hsv_eso pass, while a changed model or observer does not.
+STORED_COST_REL_TOL = 1e-6
+# Linear loop map checked against the float loop on a small (unsaturated) state.
+LINEARITY_REL_TOL = 1e-6
+
+
+@pytest.fixture(scope='module')
+def design_model():
+    """Winged cone at h = 33 528 m, V = 4590 m/s, level trim (hsv-model.md check point)."""
+    tp = trim(33528.0, 4590.0, 0.0)
+    return PitchModel.from_coefficients(linear_coefficients(33528.0, 4590.0, 0.0, tp.alpha_rad))
+
+
+def test_state_space_and_exact_zoh():
+    # double integrator (a1 = a2 = a5 = a6 = 0): Φ = [[1, T, 0], [0, 1, 0], [0, 0, 1]],
+    # Γ = a4 [T²/2, T, 0]
+    p = prepare(PitchModel(a1=0.0, a2=0.0, a4=2.0, a5=0.0, a6=0.0))
+    assert np.allclose(p.phi, [1, T_S, 0, 0, 1, 0, 0, 0, 1], rtol=0, atol=EXPM_TOL)
+    assert np.allclose(p.gam, [T_S ** 2, 2 * T_S, 0], rtol=0, atol=EXPM_TOL)
+    # eqs. (4)-(6) with a3 = a7 = 0: rows [0 1 0], [a2, a1, −a2], [a6, 0, a5 − a6]
+    a, b = PitchModel(a1=-0.1, a2=0.3, a4=2.8, a5=0.01, a6=0.04).state_space()
+    assert np.array_equal(a, [[0, 1, 0], [0.3, -0.1, -0.3], [0.04, 0, 0.01 - 0.04]])
+    assert np.array_equal(b, [0, 2.8, 0])
+    # a3 term: Δφ̈ gains a3 (Δφ̇ − Δθ̇); a7 puts the fin into Δθ̇
+    a, b = PitchModel(a1=-0.1, a2=0.3, a4=2.8, a5=0.01, a6=0.04, a3=0.5, a7=0.2).state_space()
+    theta_dot = np.array([0.04, 0, -0.03])
+    assert np.allclose(a[1], np.array([0.3, -0.1, -0.3]) + 0.5 * (np.array([0, 1, 0])
+                                                                  - theta_dot), atol=1e-15)
+    assert np.allclose(b, [0, 2.8 - 0.5 * 0.2, 0.2], atol=1e-15)
+
+
+def test_itae_of_no_response_is_closed_form(design_model):
+    # kp = kd = 0 and f = 0 at trim: nothing moves, e ≡ step, ITAE = T² Σ k = T² N (N + 1)/2.
+    m = step_metrics(prepare(design_model), 0.0, 0.0)
+    n = 500
+    assert m.itae_s2 == pytest.approx(T_S ** 2 * n * (n + 1) / 2, rel=ROUNDING_TOL)
+    assert m.overshoot == -1.0 and m.saturation_s == 0.0 and not m.diverged
+
+
+def test_saturation_time_counts_commands_beyond_the_limit(design_model):
+    p = prepare(design_model)
+    # The first command is kp·step/b0 (no f̂ yet, no rate): saturated iff kp > 30°·b0/1°.
+    kp_edge = 30.0 * design_model.a4
+    assert step_metrics(p, 0.99 * kp_edge, 13.0).saturation_s == 0.0
+    assert step_metrics(p, 1.01 * kp_edge, 13.0).saturation_s >= T_S
+
+
+def test_discrete_derivative_stability_limit(design_model):
+    # With measured rate feedback the sampled loop loses stability near kd·T = 2
+    # (the fast pole 1 − kd T of the sampled double integrator leaves the unit circle).
+    p = prepare(design_model)
+    assert spectral_radius(p, 30.0, 190.0) < 1.0
+    assert spectral_radius(p, 30.0, 210.0) > 1.0
+    assert tuning_cost(p, 30.0, 210.0) > 1.0        # saturated limit cycle, heavily penalised
+
+
+def test_closed_loop_matrix_matches_the_float_loop(design_model):
+    p = prepare(design_model)
+    kp, kd = 60.0, 15.0
+    a = closed_loop_matrix(p, kp, kd)
+    z = np.array([1e-4, -2e-4, 3e-5, 5e-5, 1e-4, -1e-3, 2e-5, 1e-5])
+    x1, x2, x3 = z[:3]
+    eso = EsoState(z[3], z[4], z[5], z[7], z[6], 1)
+    u = z[7]
+    for _ in range(50):
+        x1, x2, x3, eso, u, _cmd = _loop_step(p, kp, kd, 0.0, x1, x2, x3, eso, u, False)
+        z = a @ z
+    got = np.array([x1, x2, x3, eso.x1_hat_rad, eso.x2_hat_radps, eso.f_hat_radps2, eso.y_rad,
+                    u])
+    assert np.allclose(got, z, rtol=LINEARITY_REL_TOL, atol=1e-12)
+
+
+def test_reproducible_with_small_budget(design_model):
+    a = tune_point(design_model, seed=7, maxiter=3, popsize=4)
+    b = tune_point(design_model, seed=7, maxiter=3, popsize=4)
+    assert a == b                                   # bit for bit
+    assert a.nfev == (3 + 1) * 4 * 2                # tol = 0: exactly maxiter generations
+    cfg = TuningConfig()
+    assert cfg.kp_min <= a.kp <= cfg.kp_max and cfg.kd_min <= a.kd <= cfg.kd_max
+
+
+def test_cli_reproducible_bit_for_bit(tmp_path):
+    outs = []
+    for name in ('a.yaml', 'b.yaml'):
+        path = tmp_path / name
+        assert main(['--out', str(path), '--seed', '3', '--maxiter', '2', '--popsize', '3']) == 0
+        outs.append(load_gain_table(path))
+    assert outs[0] == outs[1]
+    assert outs[0].times_s == PAPER_FEATURE_TIMES_S
+    assert len(outs[0].meta['points']) == len(PAPER_FEATURE_TIMES_S)
+
+
+@pytest.fixture(scope='module')
+def shipped():
+    table = load_gain_table('tuned')
+    models = [model_from_meta(pt) for pt in table.meta['points']]
+    return table, models
+
+
+def test_shipped_tuned_table_documents_how_it_was_made(shipped):
+    table, _ = shipped
+    text = shipped_table_path('tuned').read_text()
+    for needle in ('hsv-tune-adrc', 'seed', 'Cost', 'bounds', 'UTC', 'differential_evolution'):
+        assert needle in text
+    assert table.meta['form'] == 'standard'
+    assert table.times_s == PAPER_FEATURE_TIMES_S
+    assert [pt['t_s'] for pt in table.meta['points']] == list(table.times_s)
+
+
+def test_shipped_costs_recompute_and_beat_table_1(shipped):
+    table, models = shipped
+    tuned = table_costs(table, table.times_s, models)
+    paper = table_costs(load_gain_table('paper'), table.times_s, models)
+    for pt, jt, jp in zip(table.meta['points'], tuned, paper):
+        assert jt == pytest.approx(pt['cost'], rel=STORED_COST_REL_TOL)
+        assert jp == pytest.approx(pt['table1_cost'], rel=STORED_COST_REL_TOL)
+        assert jt <= jp, f"t = {pt['t_s']} s: tuned cost {jt} above Table 1's {jp}"
+
+
+def test_shipped_tuned_gains_are_stable(shipped):
+    table, models = shipped
+    for t, m in zip(table.times_s, models):
+        kp, kd = table.at(t)
+        p = prepare(m)
+        assert spectral_radius(p, kp, kd) < 1.0
+        metrics = step_metrics(p, kp, kd)
+        assert not metrics.diverged and metrics.overshoot < 0.05 + 0.01
+        assert abs(metrics.itae_s2) < 1.0
+
+
+def test_shipped_table_matches_current_plant_schedule(shipped):
+    # A changed plant or schedule makes the shipped table stale: re-run hsv-tune-adrc.
+    table, models = shipped
+    times, now = plant_models()
+    assert times == table.times_s
+    for t, m_file, m_now in zip(table.times_s, models, now):
+        for k in ('a1', 'a2', 'a4', 'a5', 'a6', 'a3', 'a7'):
+            assert getattr(m_file, k) == pytest.approx(getattr(m_now, k), rel=1e-9, abs=1e-12), \
+                f't = {t} s, {k}'
