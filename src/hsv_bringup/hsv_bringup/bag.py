@@ -8,6 +8,7 @@ are comparable message by message, and the scenario that produced it (YAML) in t
 from __future__ import annotations
 
 import dataclasses
+import struct
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
@@ -128,15 +129,35 @@ def iter_messages(path: Path | str, topics: tuple[str, ...] | None = None
         reader.close()
 
 
-def _stack(rows: list[dict[str, float]], steps: list[int], n: int) -> dict[str, np.ndarray]:
+def iter_raw(path: Path | str, topics: tuple[str, ...] | None = None
+             ) -> Iterator[tuple[str, int, bytes]]:
+    """(topic, bag time ns, serialized message) in bag order, with clear errors."""
+    reader = open_reader(path)
+    try:
+        conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            yield conn.topic, t_ns, raw
+    except BagError:
+        raise
+    except Exception as exc:
+        raise BagError(f'bag {path} is truncated or corrupt: {exc}') from None
+    finally:
+        reader.close()
+
+
+def _named(rows: list[tuple[int, list[str], tuple[float, ...]]], index: dict[int, int],
+           n: int) -> dict[str, np.ndarray]:
+    """Named-vector rows (stamp, names, values) onto the sample grid (NaN where missing)."""
     out: dict[str, np.ndarray] = {}
-    if not rows:
-        return out
-    for key in rows[0]:
-        arr = np.full(n, np.nan)
-        for k, row in zip(steps, rows):
-            arr[k] = row[key]
-        out[key] = arr
+    for t_ns, names, values in rows:
+        k = index.get(t_ns)
+        if k is None:
+            continue
+        for name, v in zip(names, values):
+            arr = out.get(name)
+            if arr is None:
+                arr = out[name] = np.full(n, np.nan)
+            arr[k] = v
     return out
 
 
@@ -150,46 +171,43 @@ def load_run(path: Path | str) -> RunData:
     missing = [t for t in required if t not in present]
     if missing:
         raise BagError(f'{path} is not a run bag: missing topics {", ".join(missing)}')
-    per_topic: dict[str, list[tuple[int, Any]]] = {t: [] for t in required + [T.INTERNALS.name]}
-    for topic, _t_ns, msg in iter_messages(path, tuple(per_topic)):
-        per_topic[topic].append((T.msg_stamp_ns(msg), msg))
-    stamps = sorted({s for s, _ in per_topic[T.MEASURED.name]})
+    rows: dict[str, list] = {t: [] for t in required + [T.INTERNALS.name]}
+    try:
+        for topic, _t, raw in iter_raw(path, tuple(rows)):
+            if topic == T.REFERENCE.name:
+                t_ns, ref = T.decode_pitch_trajectory(raw)
+                rows[topic].append((t_ns, ['phi_r_rad', 'phi_r_dot_radps',
+                                           'phi_r_ddot_radps2'], ref))
+                continue
+            t_ns, names, pos, vel, _eff = T.decode_joint_state(raw)
+            if topic == T.MEASURED.name:
+                names = [f'{n}.position' for n in names] + [f'{n}.velocity' for n in names]
+                pos = pos + vel
+            elif topic == T.FIN_CMD.name:
+                names = [f'{n}.position' for n in names]
+            rows[topic].append((t_ns, names, pos))
+    except (ValueError, struct.error, IndexError, UnicodeDecodeError) as exc:
+        raise BagError(f'bag {path} holds a malformed message: {exc}') from None
+    stamps = sorted({r[0] for r in rows[T.MEASURED.name]})
     if len(stamps) < 2:
         raise BagError(f'{path} holds fewer than two samples: not a usable run bag')
-    dt = stamps[1] - stamps[0]
     index = {s: i for i, s in enumerate(stamps)}
     n = len(stamps)
-
-    def grid(topic: T.Topic, conv: Any) -> dict[str, np.ndarray]:
-        rows, steps = [], []
-        for s, msg in per_topic[topic.name]:
-            if s in index:
-                rows.append(conv(msg))
-                steps.append(index[s])
-        return _stack(rows, steps, n)
-
-    def measured(msg: Any) -> dict[str, float]:
-        return {'pitch_rad': T.joint_value(T.MEASURED, msg, T.PITCH_JOINT),
-                'pitch_rate_radps': T.joint_value(T.MEASURED, msg, T.PITCH_JOINT, 'velocity'),
-                'fin_applied_rad': T.joint_value(T.MEASURED, msg, T.FIN_JOINT),
-                'fin_rate_radps': T.joint_value(T.MEASURED, msg, T.FIN_JOINT, 'velocity')}
-
-    def reference(msg: Any) -> dict[str, float]:
-        r, rd, rdd = T.reference_values(msg)
-        return {'phi_r_rad': r, 'phi_r_dot_radps': rd, 'phi_r_ddot_radps2': rdd}
-
-    def fin(msg: Any) -> dict[str, float]:
-        return {'fin_cmd_rad': T.joint_value(T.FIN_CMD, msg, T.FIN_JOINT)}
-
-    fin_grid = grid(T.FIN_CMD, fin)
+    grid = {topic: _named(r, index, n) for topic, r in rows.items()}
+    meas = grid[T.MEASURED.name]
+    nan = np.full(n, np.nan)
+    p, f = T.PITCH_JOINT, T.FIN_JOINT
     return RunData(
         path=Path(path), custom_data=custom,
-        t_s=np.array([T.seconds(s) for s in stamps]),
-        reference=grid(T.REFERENCE, reference),
-        measured=grid(T.MEASURED, measured),
-        true_state=grid(T.TRUE_STATE, lambda m: T.named_values(T.TRUE_STATE, m)),
-        estimate=grid(T.ESTIMATE, lambda m: T.named_values(T.ESTIMATE, m)),
-        fin_cmd_rad=fin_grid.get('fin_cmd_rad', np.full(n, np.nan)),
-        internals=grid(T.INTERNALS, lambda m: T.named_values(T.INTERNALS, m, ())),
-        counts={t: len(v) for t, v in per_topic.items()} | {'sample_time_ns': dt},
+        t_s=np.array(stamps, dtype=np.int64) / T.NS_PER_S,
+        reference=grid[T.REFERENCE.name],
+        measured={'pitch_rad': meas.get(f'{p}.position', nan),
+                  'pitch_rate_radps': meas.get(f'{p}.velocity', nan),
+                  'fin_applied_rad': meas.get(f'{f}.position', nan),
+                  'fin_rate_radps': meas.get(f'{f}.velocity', nan)},
+        true_state=grid[T.TRUE_STATE.name],
+        estimate=grid[T.ESTIMATE.name],
+        fin_cmd_rad=grid[T.FIN_CMD.name].get(f'{f}.position', nan),
+        internals=grid[T.INTERNALS.name],
+        counts={t: len(r) for t, r in rows.items()} | {'sample_time_ns': stamps[1] - stamps[0]},
     )

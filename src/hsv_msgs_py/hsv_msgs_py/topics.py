@@ -48,7 +48,7 @@ def seconds(t_ns: int) -> float:
 def sample_time_ns(sample_rate_hz: float) -> int:
     """Sample period in integer nanoseconds; the rate must divide 1e9 ns exactly."""
     period = round(NS_PER_S / sample_rate_hz)
-    if period <= 0 or abs(period * sample_rate_hz - NS_PER_S) > 1e-6 * NS_PER_S:
+    if period <= 0 or abs(period * sample_rate_hz - NS_PER_S) > 1e-3:
         raise ValueError(f'sample_rate_hz = {sample_rate_hz!r} does not give a whole number of '
                          'nanoseconds per sample: allowed rates divide 1e9 ns (e.g. 50, 100, 200)')
     return period
@@ -243,7 +243,8 @@ INTERNALS = Topic(
     'named vector: control-law internals at t_k (fields depend on the law, see '
     'hsv_controller)', on_loop=False)
 READY = Topic('hsv/run/ready', 'std_msgs/msg/String', QOS_LATCHED, 'every node', ('plant',),
-              (), 'node name, published once all of the node\'s endpoints are matched',
+              (), "the node's role (reference, eso, controller, recorder), published once all "
+              "of its endpoints are matched; the plant starts when every role is in",
               on_loop=False)
 
 RECORDED = (CLOCK, MEASURED, TRUE_STATE, REFERENCE, ESTIMATE, FIN_CMD, INTERNALS)
@@ -284,6 +285,73 @@ def message_class(type_name: str) -> Any:
     return getattr(importlib.import_module(f'{pkg}.msg'), cls)
 
 
+class _CdrReader:
+    """Minimal little-endian CDR reader for the contract's message shapes (any lengths)."""
+
+    __slots__ = ('buf', 'pos')
+
+    def __init__(self, raw: bytes) -> None:
+        if len(raw) < 4 or raw[1] != 1:
+            raise ValueError('not little-endian CDR')
+        self.buf = raw
+        self.pos = 4
+
+    def _align(self, n: int) -> None:
+        self.pos += (-(self.pos - 4)) % n
+
+    def u32(self) -> int:
+        self._align(4)
+        (v,) = _U32.unpack_from(self.buf, self.pos)
+        self.pos += 4
+        return v
+
+    def string(self) -> str:
+        n = self.u32()
+        text = self.buf[self.pos:self.pos + n - 1].decode()
+        self.pos += n
+        return text
+
+    def strings(self) -> list[str]:
+        return [self.string() for _ in range(self.u32())]
+
+    def doubles(self) -> tuple[float, ...]:
+        n = self.u32()
+        if not n:
+            return ()
+        self._align(8)
+        values = struct.unpack_from(f'<{n}d', self.buf, self.pos)
+        self.pos += 8 * n
+        return values
+
+    def header(self) -> int:
+        sec, nsec = _STAMP.unpack_from(self.buf, self.pos)
+        self.pos += 8
+        self.string()  # frame_id
+        return sec * NS_PER_S + nsec
+
+
+_U32 = struct.Struct('<I')
+
+
+def decode_joint_state(raw: bytes) -> tuple[int, list[str], tuple[float, ...],
+                                             tuple[float, ...], tuple[float, ...]]:
+    """(stamp ns, name, position, velocity, effort) of a serialized sensor_msgs/JointState."""
+    r = _CdrReader(raw)
+    t_ns = r.header()
+    return t_ns, r.strings(), r.doubles(), r.doubles(), r.doubles()
+
+
+def decode_pitch_trajectory(raw: bytes) -> tuple[int, tuple[float, float, float]]:
+    """(stamp ns, (φ_r, φ̇_r, φ̈_r)) of a serialized one-point trajectory_msgs/JointTrajectory."""
+    r = _CdrReader(raw)
+    t_ns = r.header()
+    r.strings()
+    if r.u32() < 1:
+        raise ValueError('trajectory without points')
+    pos, vel, acc = r.doubles(), r.doubles(), r.doubles()
+    return t_ns, (pos[0], vel[0], acc[0])
+
+
 # --------------------------------------------------------------------------------------------
 # Decoding (works on rclpy and rosbags message objects alike: same field names)
 
@@ -299,7 +367,7 @@ def msg_stamp_ns(msg: Any) -> int:
 
 def _finite(topic: str, field: str, value: float, t_ns: int) -> float:
     if not math.isfinite(value):
-        raise LoopDataError(f'non-finite value on {topic}: {field} = {value!r} at '
+        raise LoopDataError(f'non-finite value on {topic}: {field} = {float(value)!r} at '
                             f't = {seconds(t_ns):.6f} s')
     return float(value)
 
@@ -356,3 +424,7 @@ def topic_table_markdown() -> str:
                     + (f'; fields: {", ".join(t.fields)}' if t.fields and t.type_name.endswith(
                         'JointState') and len(t.fields) > 2 else '') + ' |')
     return '\n'.join(rows)
+
+
+if __name__ == '__main__':
+    print(topic_table_markdown())

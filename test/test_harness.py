@@ -1,0 +1,148 @@
+"""Tests of the test harness itself, with the throwaway processes of _harness_nodes.py.
+
+Run: PYTHONPATH=test python -m pytest -p no:cacheprovider test/test_harness.py
+"""
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from harness import SHM_DIR, Launcher, WaitTimeout, _fastdds_shm_names, _lock_is_held
+from harness import ros_launch  # noqa: F401 (fixture)
+from hsv_msgs_py import rosenv
+
+NODES = '_harness_nodes'
+TOPIC = '/harness_chatter'
+TALKER_PERIOD_S = '0.05'
+# Short shutdown phases for processes that are expected to ignore them.
+SHORT_PHASE_S = 0.3
+# A wait expected to fail: long enough to be a real wait, short to keep the suite fast.
+FAILING_WAIT_S = 0.5
+
+
+def _is_gone(pid: int) -> bool:
+    """True if ``pid`` no longer exists or is a zombie (nobody may reap it in a container)."""
+    try:
+        stat = Path(f'/proc/{pid}/stat').read_text()
+    except FileNotFoundError:
+        return True
+    return stat[stat.rindex(')') + 2] in 'ZX'
+
+
+def test_talker_readiness_topic_and_clean_sigint_exit(ros_launch: Launcher) -> None:
+    from std_msgs.msg import String
+
+    talker = ros_launch.start_module('talker', NODES, 'talker', TOPIC, TALKER_PERIOD_S)
+    ros_launch.wait_for_output(talker, r'^talker ready$')
+    msg = ros_launch.wait_for_message(TOPIC, String, lambda m: m.data.startswith('hello '))
+    assert msg.data.split()[1].isdigit()
+    ros_launch.ros.wait_for_publishers(TOPIC, 1)
+
+    codes = ros_launch.shutdown()
+
+    assert codes == {'talker': 0}
+    assert talker.stopped_by == 'SIGINT'
+    ros_launch.assert_exit_codes({'talker': 0})
+    ros_launch.assert_exit_codes()  # None: every process exited 0
+    # The profile parsed (a broken one only logs this and falls back to the defaults).
+    assert 'XMLPARSER' not in talker.output()
+
+
+def test_child_environment_is_localhost_only(ros_launch: Launcher) -> None:
+    env = ros_launch.child_environment()
+    assert env['ROS_DOMAIN_ID'] == str(ros_launch.domain_id)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert env['RMW_IMPLEMENTATION'] == 'rmw_fastrtps_cpp'
+    assert Path(env['FASTRTPS_DEFAULT_PROFILES_FILE']).is_file()
+    assert env['FASTDDS_DEFAULT_PROFILES_FILE'] == env['FASTRTPS_DEFAULT_PROFILES_FILE']
+    assert 'ROS_STATIC_PEERS' not in rosenv.ros_environment(1, {'ROS_STATIC_PEERS': '10.0.0.1'})
+
+
+def test_domain_ids_are_unique_while_held() -> None:
+    held = [rosenv.allocate_domain_id() for _ in range(3)]
+    try:
+        assert len(set(held)) == 3
+        assert all(i in rosenv.DOMAIN_ID_RANGE for i in held)
+    finally:
+        for domain_id in held:
+            rosenv.release_domain_id(domain_id)
+
+
+def test_sigkill_escalation_kills_the_whole_group(ros_launch: Launcher) -> None:
+    stubborn = ros_launch.start_module('stubborn', NODES, 'stubborn')
+    child_pid = int(ros_launch.wait_for_output(stubborn, r'child=(\d+)').group(1))
+
+    started = time.monotonic()
+    codes = ros_launch.shutdown(sigint_timeout_s=SHORT_PHASE_S, sigterm_timeout_s=SHORT_PHASE_S)
+
+    assert codes == {'stubborn': -signal.SIGKILL}
+    assert stubborn.stopped_by == 'SIGKILL'
+    assert _is_gone(child_pid), 'the child in the process group survived'
+    assert time.monotonic() - started < 2 * SHORT_PHASE_S + 2.0
+    with pytest.raises(AssertionError, match=r'stubborn: expected exit code 0.*after SIGKILL'):
+        ros_launch.assert_exit_codes({'stubborn': 0})
+
+
+def test_output_wait_fails_with_what_was_seen(ros_launch: Launcher) -> None:
+    chatty = ros_launch.start_module('chatty', NODES, 'chatty', '3', '-1')  # then sleeps
+    ros_launch.wait_for_output(chatty, r'line 2')
+
+    started = time.monotonic()
+    with pytest.raises(WaitTimeout) as failure:
+        ros_launch.wait_for_output(chatty, r'never printed', timeout_s=FAILING_WAIT_S)
+
+    assert time.monotonic() - started >= FAILING_WAIT_S
+    message = str(failure.value)
+    assert "'never printed'" in message and 'no match within 0.5 s' in message
+    assert 'is running' in message and '[stdout] line 2' in message
+
+
+def test_output_wait_fails_early_when_the_process_exits(ros_launch: Launcher) -> None:
+    chatty = ros_launch.start_module('chatty', NODES, 'chatty', '2', '3')
+
+    started = time.monotonic()
+    with pytest.raises(WaitTimeout, match=r'exited with code 3(.|\n)*\[stdout\] line 1'):
+        ros_launch.wait_for_output(chatty, r'never printed', timeout_s=30.0)
+
+    assert time.monotonic() - started < 5.0
+    ros_launch.assert_exit_codes({'chatty': 3})
+
+
+def test_message_wait_fails_with_what_was_seen(ros_launch: Launcher) -> None:
+    from std_msgs.msg import String
+
+    with pytest.raises(WaitTimeout, match=r'none received; publishers on the topic now: 0'):
+        ros_launch.wait_for_message('/nobody_publishes', String, timeout_s=FAILING_WAIT_S)
+
+    talker = ros_launch.start_module('talker', NODES, 'talker', TOPIC, TALKER_PERIOD_S)
+    ros_launch.wait_for_output(talker, r'talker ready')
+    ros_launch.wait_for_message(TOPIC, String)
+    with pytest.raises(WaitTimeout, match=r"received, the last: .*hello \d+.*publishers on the topic now: 1"):
+        ros_launch.wait_for_message(TOPIC, String, lambda m: m.data == 'bye',
+                                    timeout_s=FAILING_WAIT_S)
+
+
+def test_launcher_releases_its_domain() -> None:
+    with Launcher() as launcher:
+        domain_id = launcher.domain_id
+        assert domain_id in rosenv._held_locks
+    assert domain_id not in rosenv._held_locks
+
+
+def test_close_removes_shm_files_of_a_killed_node() -> None:
+    from std_msgs.msg import String
+
+    before = _fastdds_shm_names()
+    with Launcher() as launcher:
+        talker = launcher.start_module('talker', NODES, 'talker', TOPIC, TALKER_PERIOD_S)
+        launcher.wait_for_message(TOPIC, String)  # its segments and ports exist now
+        talker.signal_group(signal.SIGKILL)  # no chance to clean up after itself
+        launcher.shutdown()
+        left_by_kill = {n for n in _fastdds_shm_names() - before
+                        if n.endswith('_el') and not _lock_is_held(SHM_DIR / n)}
+        assert left_by_kill, 'expected the SIGKILL to leave Fast DDS files behind'
+    dead_after_close = {n for n in left_by_kill if (SHM_DIR / n).exists()}
+    assert not dead_after_close
