@@ -8,7 +8,7 @@ codes are asserted afterwards::
     from std_msgs.msg import String
 
     def test_talker(ros_launch):
-        talker = ros_launch.start_module('talker', 'my_pkg.talker_node', '--ros-args', '-p', 'x:=1')
+        talker = ros_launch.start_module('talker', 'my_pkg.talker', '--ros-args', '-p', 'rate:=5')
         ros_launch.wait_for_output(talker, r'ready')
         ros_launch.wait_for_message('/chatter', String, lambda m: m.data.startswith('hello'))
         ros_launch.shutdown()
@@ -26,10 +26,10 @@ with ``test/`` and every ``src/<package>`` directory prepended to ``PYTHONPATH``
 
 Pitfalls handled here:
 
-* The probe (:class:`RosProbe`) uses rclpy's Python ``SingleThreadedExecutor``. With
-  ``rclpy.experimental.EventsExecutor`` spinning in a background thread, a ``publish()`` from
-  another thread of the same process to a subscription of that executor can deadlock (seen
-  here with rclpy 7.1.6).
+* The probe (:class:`RosProbe`) spins rclpy's ``SingleThreadedExecutor`` with ``spin_once``
+  and a timeout. (``rclpy.experimental.EventsExecutor.spin()`` without a timeout livelocks in
+  this rclpy 7.1.6 build: every delivery to that process then blocks, even a ``publish()``
+  from another thread to a local subscription.)
 * Fast DDS reads its XML profile once per process, at the first participant: the probe puts
   the profile and discovery variables into ``os.environ`` before its first ``rclpy.init``.
 * A process killed by SIGKILL leaves its ``/dev/shm/fastrtps_*`` files behind; at close the
@@ -277,8 +277,8 @@ class RosProbe:
     """A node inside the test process, on the launcher's domain, spun in a background thread.
 
     It has its own ``rclpy.Context`` (``rclpy.init(context=..., domain_id=...)``) and installs
-    no signal handlers, so pytest keeps its Ctrl-C. All node changes run as executor tasks on
-    the spin thread; ``node`` may be used directly for publishers (``publish`` is thread-safe).
+    no signal handlers, so pytest keeps its Ctrl-C. Node changes run as executor tasks on the
+    spin thread (:meth:`call`); publishing from the test thread is fine.
     """
 
     def __init__(self, domain_id: int, node_name: str = 'harness_probe') -> None:
@@ -303,7 +303,8 @@ class RosProbe:
         while not self._stop.is_set() and self._context.ok():
             self._executor.spin_once(timeout_sec=SPIN_PERIOD_S)
 
-    def call(self, fn: Callable[..., Any], *args: Any, timeout_s: float = DEFAULT_TIMEOUT_S) -> Any:
+    def call(self, fn: Callable[..., Any], *args: Any,
+             timeout_s: float = DEFAULT_TIMEOUT_S) -> Any:
         """Run ``fn(*args)`` on the spin thread and return its result."""
         done = threading.Event()
         task = self._executor.create_task(fn, *args)
@@ -311,6 +312,10 @@ class RosProbe:
         if not done.wait(timeout_s):
             raise WaitTimeout(f'probe: {fn!r} did not run within {timeout_s:g} s')
         return task.result()
+
+    def create_publisher(self, msg_type: Any, topic: str, qos: QoSProfile | int = 10) -> Any:
+        """A publisher on the probe node, e.g. to feed a node under test."""
+        return self.call(self.node.create_publisher, msg_type, topic, qos)
 
     def subscribe(self, topic: str, msg_type: Any, qos: QoSProfile | None = None,
                   raw: bool = False) -> TopicRecorder:
@@ -335,7 +340,7 @@ class RosProbe:
                          predicate: Callable[[Any], bool] | None = None,
                          timeout_s: float = DEFAULT_TIMEOUT_S,
                          qos: QoSProfile | None = None) -> Any:
-        """Return the first message on ``topic`` (since its recording began) matching ``predicate``."""
+        """The first message on ``topic`` since its recording began that matches ``predicate``."""
         return self.subscribe(topic, msg_type, qos).wait_for(predicate, timeout_s)
 
     def wait_for_publishers(self, topic: str, count: int = 1,
@@ -351,9 +356,9 @@ class RosProbe:
         deadline = time.monotonic() + timeout_s
         while (seen := counter(topic)) < count:
             if time.monotonic() > deadline:
-                raise WaitTimeout(f'{topic}: {seen} {what} after {timeout_s:g} s, '
-                                  f'expected at least {count}; topics seen: '
-                                  f'{sorted(name for name, _ in self.node.get_topic_names_and_types())}')
+                topics = sorted(name for name, _ in self.node.get_topic_names_and_types())
+                raise WaitTimeout(f'{topic}: {seen} {what} after {timeout_s:g} s, expected at '
+                                  f'least {count}; topics seen: {topics}')
             time.sleep(POLL_PERIOD_S)
 
     def close(self) -> None:
@@ -369,9 +374,8 @@ def _prepare_test_process_environment(domain_id: int) -> None:
     wanted = rosenv.ros_environment(domain_id)
     for name in rosenv.REMOVED_VARIABLES:
         os.environ.pop(name, None)
-    for name, value in wanted.items():
-        if name != 'ROS_DOMAIN_ID':  # passed to rclpy.init explicitly
-            os.environ[name] = value
+    for name in (*rosenv.FIXED_VARIABLES, *rosenv.PROFILE_VARIABLES):  # the domain id is
+        os.environ[name] = wanted[name]  # passed to rclpy.init, not taken from the environment
 
 
 def _fastdds_shm_names() -> set[str]:
@@ -407,7 +411,8 @@ def remove_dead_fastdds_shm(candidates: set[str]) -> list[str]:
     appeared during your own run: this never looks at anything else.
     """
     removed = []
-    for lock_name in sorted(n for n in candidates if n.startswith('fastrtps_') and n.endswith('_el')):
+    lock_names = (n for n in candidates if n.startswith('fastrtps_') and n.endswith('_el'))
+    for lock_name in sorted(lock_names):
         base = lock_name[:-len('_el')]
         try:
             fd = os.open(SHM_DIR / lock_name, os.O_RDONLY)
@@ -454,7 +459,7 @@ class Launcher:
 
     def start(self, name: str, argv: Sequence[str], *, env: Mapping[str, str] | None = None,
               cwd: Path | None = None) -> ManagedProcess:
-        """Start ``argv`` as process ``name`` (unique per test); ``env`` adds/overrides variables."""
+        """Start ``argv`` as process ``name`` (unique per test); ``env`` adds or overrides."""
         if name in self.processes:
             raise ValueError(f'a process named {name!r} was already started')
         process = ManagedProcess(name, argv, self.child_environment(env), cwd or self.cwd)

@@ -14,6 +14,8 @@ from harness import SHM_DIR, Launcher, WaitTimeout, _fastdds_shm_names, _lock_is
 from harness import ros_launch  # noqa: F401 (fixture)
 from hsv_msgs_py import rosenv
 
+pytestmark = pytest.mark.ros
+
 NODES = '_harness_nodes'
 TOPIC = '/harness_chatter'
 TALKER_PERIOD_S = '0.05'
@@ -120,7 +122,8 @@ def test_message_wait_fails_with_what_was_seen(ros_launch: Launcher) -> None:
     talker = ros_launch.start_module('talker', NODES, 'talker', TOPIC, TALKER_PERIOD_S)
     ros_launch.wait_for_output(talker, r'talker ready')
     ros_launch.wait_for_message(TOPIC, String)
-    with pytest.raises(WaitTimeout, match=r"received, the last: .*hello \d+.*publishers on the topic now: 1"):
+    seen = r"received, the last: .*hello \d+.*publishers on the topic now: 1"
+    with pytest.raises(WaitTimeout, match=seen):
         ros_launch.wait_for_message(TOPIC, String, lambda m: m.data == 'bye',
                                     timeout_s=FAILING_WAIT_S)
 

@@ -99,9 +99,9 @@ def build_node(cfg: RecorderConfig | None = None):  # noqa: ANN201 - rclpy Node 
                     self.newest_ns = t_ns
                 if t_ns >= self.final_ns and all(
                         v is not None and v >= self.final_ns for v in self.last_ns.values()):
+                    self.finish()
                     self._progress()
                     print(f'run complete t_s={T.seconds(t_ns):.3f}', flush=True)
-                    self.finished = True
             return write
 
         def poll(self) -> None:
@@ -138,7 +138,7 @@ def build_node(cfg: RecorderConfig | None = None):  # noqa: ANN201 - rclpy Node 
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(build_node, args))
+    sys.exit(run_node(build_node, args, 'recorder'))
 
 
 if __name__ == '__main__':

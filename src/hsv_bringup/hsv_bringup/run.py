@@ -28,7 +28,7 @@ import yaml
 
 from hsv_controller.core import ControllerCore
 from hsv_msgs_py.config import ConfigError, flatten
-from hsv_msgs_py.rosenv import allocate_domain_id, ros_environment
+from hsv_msgs_py.rosenv import allocate_domain_id, ignore_stop_signals, ros_environment
 
 from hsv_bringup.bag import BagError
 from hsv_bringup.offline import build_parser, overrides
@@ -151,7 +151,8 @@ def run(scenario: Scenario, controller: str, run_dir: Path, domain_id: int,
     def on_signal(signum: int, _frame: Any) -> None:
         raise Interrupted(signal.Signals(signum).name)
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
     start = time.monotonic()
     code = 1
     sim_t = 0.0
@@ -193,9 +194,8 @@ def run(scenario: Scenario, controller: str, run_dir: Path, domain_id: int,
         print(f'hsv-run: {exc}: stopping all nodes', file=sys.stderr)
         code = 130
     finally:
-        stop_all(procs)
-        for s, h in old.items():
-            signal.signal(s, h)
+        ignore_stop_signals()   # stop_all escalates by itself; a second Ctrl-C must not
+        stop_all(procs)         # interrupt it or the results below
     wall = time.monotonic() - start
     bag = run_dir / 'bag'
     if code == 0:

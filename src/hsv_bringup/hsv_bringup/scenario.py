@@ -152,9 +152,9 @@ def node_configs(s: Scenario, controller: str) -> NodeConfigs:
     schedule = DesignSchedule(s.design, s.initial, lambda t: profile.sample(t).phi_rad,
                               earth=s.plant.earth, duration_s=s.duration_s)
     b0 = schedule.b0_schedule()
-    wait_for = 'reference,eso,recorder' + (',controller' if controller != 'none' else '')
+    # With controller 'none' the user's controller announces the role 'controller' itself.
     plant = PlantNodeConfig(sample_rate_hz=s.sample_rate_hz, duration_s=s.duration_s,
-                            initial=s.initial, plant=s.plant, b0=b0, wait_for_roles=wait_for)
+                            initial=s.initial, plant=s.plant, b0=b0)
     ctrl = None if controller == 'none' else ControllerNodeConfig(
         sample_rate_hz=s.sample_rate_hz, law=controller, backstepping=s.controller.backstepping,
         adrc=s.controller.adrc)

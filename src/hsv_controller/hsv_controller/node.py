@@ -27,26 +27,32 @@ class ControllerNode(HsvNode):
         self.internals_pub = self.create_publisher(JointState, T.INTERNALS.name, loop_qos())
         self.sync = StampSync(('reference', 'measured', 'estimate'), self.on_sample)
         subs = [
-            self.create_subscription(JointTrajectory, T.REFERENCE.name, self.guard(
-                lambda m: self.sync.put('reference', T.REFERENCE.name, m)), loop_qos()),
-            self.create_subscription(JointState, T.MEASURED.name, self.guard(
-                lambda m: self.sync.put('measured', T.MEASURED.name, m)), loop_qos()),
-            self.create_subscription(JointState, T.ESTIMATE.name, self.guard(
-                lambda m: self.sync.put('estimate', T.ESTIMATE.name, m)), loop_qos()),
+            self.create_subscription(JointTrajectory, T.REFERENCE.name,
+                                     self.guard(self.on_reference), loop_qos(), raw=True),
+            self.create_subscription(JointState, T.MEASURED.name,
+                                     self.guard(self.on_measured), loop_qos(), raw=True),
+            self.create_subscription(JointState, T.ESTIMATE.name,
+                                     self.guard(self.on_estimate), loop_qos(), raw=True),
         ]
         self.gate = ReadyGate(self, [(self.fin_pub, len(T.FIN_CMD.subscribers)),
                                      (self.internals_pub, len(T.INTERNALS.subscribers))],
                               [(s, 1) for s in subs], role='controller')
 
-    def on_sample(self, t_ns: int, reference: JointTrajectory, measured: JointState,
-                  estimate: JointState) -> None:
-        phi_r, phi_r_dot, phi_r_ddot = T.reference_values(reference)
-        est = T.named_values(T.ESTIMATE, estimate)
-        out = self.core.on_sample(
-            t_ns, phi_r, phi_r_dot, phi_r_ddot,
-            T.joint_value(T.MEASURED, measured, T.PITCH_JOINT),
-            T.joint_value(T.MEASURED, measured, T.PITCH_JOINT, 'velocity'),
-            est['x1_hat_rad'], est['x2_hat_radps'], est['f_hat_radps2'], est['b0_radps2'])
+    def on_reference(self, raw: bytes) -> None:
+        t_ns, ref = T.reference_from_raw(raw)
+        self.sync.put('reference', T.REFERENCE.name, t_ns, ref)
+
+    def on_measured(self, raw: bytes) -> None:
+        m = T.measured_from_raw(raw)
+        self.sync.put('measured', T.MEASURED.name, m[0], m)
+
+    def on_estimate(self, raw: bytes) -> None:
+        t_ns, est = T.named_from_raw(T.ESTIMATE, raw, T.ESTIMATE_FIELDS)
+        self.sync.put('estimate', T.ESTIMATE.name, t_ns, est)
+
+    def on_sample(self, t_ns: int, ref: tuple, measured: tuple, est: tuple) -> None:
+        _, pitch, rate, _fin, _fin_rate = measured
+        out = self.core.on_sample(t_ns, *ref, pitch, rate, *est)
         self.fin_pub.publish(out.fin_cmd_raw)
         self.internals_pub.publish(out.internals_raw)
 
@@ -55,7 +61,7 @@ class ControllerNode(HsvNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(ControllerNode, args))
+    sys.exit(run_node(ControllerNode, args, 'controller'))
 
 
 if __name__ == '__main__':

@@ -25,37 +25,32 @@ class EsoNode(HsvNode):
         inputs = ['measured'] + (['true_state'] if self.core.needs_flight_condition else [])
         self.sync = StampSync(inputs, self.on_sample)
         self.subs = [self.create_subscription(JointState, T.MEASURED.name,
-                                              self.guard(self.on_measured), loop_qos())]
+                                              self.guard(self.on_measured), loop_qos(), raw=True)]
         if self.core.needs_flight_condition:
             self.subs.append(self.create_subscription(
-                JointState, T.TRUE_STATE.name, self.guard(self.on_true_state), loop_qos()))
+                JointState, T.TRUE_STATE.name, self.guard(self.on_true_state), loop_qos(),
+                raw=True))
         self.gate = ReadyGate(self, [(self.pub, len(T.ESTIMATE.subscribers))],
                               [(s, 1) for s in self.subs], role='eso')
 
-    def on_measured(self, msg: JointState) -> None:
-        self.sync.put('measured', T.MEASURED.name, msg)
+    def on_measured(self, raw: bytes) -> None:
+        m = T.measured_from_raw(raw)
+        self.sync.put('measured', T.MEASURED.name, m[0], m)
 
-    def on_true_state(self, msg: JointState) -> None:
-        self.sync.put('true_state', T.TRUE_STATE.name, msg)
+    def on_true_state(self, raw: bytes) -> None:
+        t_ns, flight = T.named_from_raw(T.TRUE_STATE, raw, ('speed_mps', 'altitude_m'))
+        self.sync.put('true_state', T.TRUE_STATE.name, t_ns, flight)
 
-    def on_sample(self, t_ns: int, measured: JointState, true_state: JointState | None = None
-                  ) -> None:
-        speed = altitude = 0.0
-        if true_state is not None:
-            flight = T.named_values(T.TRUE_STATE, true_state, ('speed_mps', 'altitude_m'))
-            speed, altitude = flight['speed_mps'], flight['altitude_m']
-        out = self.core.on_sample(
-            t_ns, T.joint_value(T.MEASURED, measured, T.PITCH_JOINT),
-            T.joint_value(T.MEASURED, measured, T.PITCH_JOINT, 'velocity'),
-            T.joint_value(T.MEASURED, measured, T.FIN_JOINT), speed, altitude)
-        self.pub.publish(out.raw)
+    def on_sample(self, t_ns: int, measured: tuple, flight: tuple = (0.0, 0.0)) -> None:
+        _, pitch, rate, fin, _fin_rate = measured
+        self.pub.publish(self.core.on_sample(t_ns, pitch, rate, fin, *flight).raw)
 
     def poll(self) -> None:
         self.gate.poll()
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(EsoNode, args))
+    sys.exit(run_node(EsoNode, args, 'eso'))
 
 
 if __name__ == '__main__':

@@ -25,10 +25,12 @@ from __future__ import annotations
 
 import fcntl
 import os
+import signal
 from pathlib import Path
 from typing import IO, Mapping
 
-__all__ = ['PROFILE_OVERRIDE_VAR', 'DOMAIN_ID_RANGE', 'LOCK_DIR', 'fastdds_profile_path',
+__all__ = ['PROFILE_OVERRIDE_VAR', 'DOMAIN_ID_RANGE', 'LOCK_DIR', 'FIXED_VARIABLES',
+           'PROFILE_VARIABLES', 'REMOVED_VARIABLES', 'fastdds_profile_path',
            'ros_environment', 'allocate_domain_id', 'release_domain_id']
 
 PROFILE_OVERRIDE_VAR = 'HSV_FASTDDS_PROFILE'
@@ -46,7 +48,10 @@ FIXED_VARIABLES: Mapping[str, str] = {
     'RCUTILS_COLORIZED_OUTPUT': '0',
     'PYTHONUNBUFFERED': '1',
 }
-# Removed from it: each could widen discovery beyond this host or bypass the profile.
+# Both point at the Fast DDS XML profile (2.x reads the first, 3.x the second).
+PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+# Removed from the environment: each could widen discovery beyond this host or bypass the
+# profile.
 REMOVED_VARIABLES = ('ROS_STATIC_PEERS', 'ROS_DISCOVERY_SERVER', 'ROS_LOCALHOST_ONLY',
                      'FASTDDS_BUILTIN_TRANSPORTS')
 
@@ -87,8 +92,7 @@ def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> di
         env.pop(name, None)
     env.update(FIXED_VARIABLES)
     env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile
-    env['FASTDDS_DEFAULT_PROFILES_FILE'] = profile
+    env.update(dict.fromkeys(PROFILE_VARIABLES, profile))
     return env
 
 
@@ -124,3 +128,10 @@ def release_domain_id(domain_id: int) -> None:
     lock_file = _held_locks.pop(domain_id, None)
     if lock_file is not None:
         lock_file.close()  # closing the last descriptor drops the flock
+
+
+def ignore_stop_signals() -> None:
+    """Ignore SIGINT and SIGTERM from here on: the process is already shutting down, and a
+    second Ctrl-C must not interrupt closing a bag or printing the error that ended the run."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)

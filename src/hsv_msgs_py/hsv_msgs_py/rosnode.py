@@ -22,6 +22,7 @@ from rcl_interfaces.msg import ParameterType
 
 from hsv_msgs_py import config as C
 from hsv_msgs_py import topics as T
+from hsv_msgs_py.rosenv import ignore_stop_signals
 
 EXIT_OK = 0
 EXIT_CONFIG = 2      # bad parameter / scenario value
@@ -161,15 +162,15 @@ class StampSync:
         self._pending: dict[int, dict[str, Any]] = {}
         self._last_ns = -1
 
-    def put(self, name: str, topic: str, msg: Any) -> None:
-        t_ns = T.msg_stamp_ns(msg)
+    def put(self, name: str, topic: str, t_ns: int, data: Any) -> None:
+        """Add input ``name`` (from ``topic``) for stamp ``t_ns``; ``data`` is passed on."""
         if t_ns <= self._last_ns:
             raise NodeFailure(f'out-of-order message on {topic}: stamp t = {T.seconds(t_ns):.6f} '
                               f's after t = {T.seconds(self._last_ns):.6f} s was handled')
         slot = self._pending.setdefault(t_ns, {})
         if name in slot:
             raise NodeFailure(f'duplicate message on {topic} for t = {T.seconds(t_ns):.6f} s')
-        slot[name] = msg
+        slot[name] = data
         if len(slot) == len(self._inputs):
             del self._pending[t_ns]
             self._last_ns = t_ns
@@ -192,7 +193,13 @@ class HsvNode(Node):
 
     def fail(self, message: str, code: int = EXIT_LOOP) -> None:
         if self.failure is None:
+            ignore_stop_signals()
             self.failure = NodeFailure(message, code)
+
+    def finish(self) -> None:
+        """The node's job is done: stop spinning and exit 0 (signals are ignored from now)."""
+        ignore_stop_signals()
+        self.finished = True
 
     def guard(self, fn: Callable[..., None]) -> Callable[..., None]:
         """Wrap a callback: LoopDataError/NodeFailure/ValueError become :attr:`failure`."""
@@ -202,7 +209,7 @@ class HsvNode(Node):
             try:
                 fn(*args)
             except NodeFailure as exc:
-                self.failure = exc
+                self.fail(str(exc), exc.code)
             except (T.LoopDataError, ValueError) as exc:
                 self.fail(str(exc), EXIT_LOOP)
         return wrapped
@@ -214,7 +221,8 @@ class HsvNode(Node):
         """Release resources on every exit path (override)."""
 
 
-def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None) -> int:
+def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None,
+             name: str = 'node') -> int:
     """The Jazzy main: init, spin an EventsExecutor, clean exit on Ctrl-C / SIGTERM.
 
     The executor is driven with ``spin_once`` so that SIGINT/SIGTERM, :attr:`HsvNode.failure`
@@ -226,33 +234,41 @@ def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None) 
 
     rclpy.init(args=args)
     node = None
-    code = EXIT_OK
+    failure: NodeFailure | None = None
     try:
         node = factory()
+        name = node.get_name()
         executor = EventsExecutor()
         executor.add_node(node)
         while rclpy.ok() and node.failure is None and not node.finished:
             executor.spin_once(timeout_sec=0.1)
             node.poll()
-        if node.failure is not None:
-            raise node.failure
+        failure = node.failure
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except NodeFailure as exc:
-        name = node.get_name() if node is not None else _node_name(args)
-        print(f'{name}: error: {exc}', file=sys.stderr, flush=True)
-        code = exc.code
+        failure = exc
     finally:
+        # Stopping now: a further Ctrl-C / SIGTERM must not interrupt the error message or
+        # closing (a bag being written is only readable once close() has finished).
+        ignore_stop_signals()
         if node is not None:
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    if failure is None:
+        return EXIT_OK
+    if node is None:
+        name = _node_name(args, name)
+    print(f'{name}: error: {failure}', file=sys.stderr, flush=True)
+    return failure.code
 
 
-def _node_name(args: Sequence[str] | None) -> str:
+
+def _node_name(args: Sequence[str] | None, default: str) -> str:
+    """The node name for messages when the node could not be built (``__node:=`` remap)."""
     argv = list(args if args is not None else sys.argv)
     for a in argv:
         if a.startswith('__node:='):
             return a.split(':=', 1)[1]
-    return 'node'
+    return default

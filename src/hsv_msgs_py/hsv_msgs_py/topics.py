@@ -181,7 +181,7 @@ def stamp_of(raw: bytes) -> int:
 # The topics
 
 QOS_LOOP = 'loop'      # RELIABLE, KEEP_ALL, VOLATILE: lock-step loop data, nothing may drop
-QOS_CLOCK = 'clock'    # RELIABLE, KEEP_LAST 100, VOLATILE: /clock, readable best-effort too
+QOS_CLOCK = 'clock'    # RELIABLE, KEEP_ALL, VOLATILE: /clock; best-effort readers match too
 QOS_LATCHED = 'latched'  # RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL: readiness / run status
 
 
@@ -267,8 +267,9 @@ def qos_profile(kind: str) -> Any:
         return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
     if kind == QOS_CLOCK:
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                          reliability=ReliabilityPolicy.RELIABLE,
+        # KEEP_ALL like the loop: the recorder may lag the loop by many samples and must still
+        # get every tick; rclpy's best-effort time-source readers match a reliable writer.
+        return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
     if kind == QOS_LATCHED:
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -412,6 +413,53 @@ def reference_values(msg: Any) -> tuple[float, float, float]:
                             'need one point with positions, velocities, accelerations') from None
     names = ('positions[0]', 'velocities[0]', 'accelerations[0]')
     return tuple(_finite(REFERENCE.name, n, v, t_ns) for n, v in zip(names, vals))  # type: ignore
+
+
+# Fast paths for the nodes: decode serialized loop messages (raw=True subscriptions) directly.
+
+
+def _pick(topic: Topic, t_ns: int, names: Sequence[str], values: Sequence[float],
+          wanted: Sequence[str], array: str) -> tuple[float, ...]:
+    try:
+        picked = [values[names.index(w)] for w in wanted]
+    except (ValueError, IndexError):
+        raise LoopDataError(f'malformed {topic.name} at t = {seconds(t_ns):.6f} s: need '
+                            f'{array} for {", ".join(wanted)} (names {list(names)})') from None
+    return tuple(_finite(topic.name, f'{array}[{w}]', v, t_ns) for w, v in zip(wanted, picked))
+
+
+def _decode(topic: Topic, raw: bytes, fn: Any) -> Any:
+    try:
+        return fn(raw)
+    except (ValueError, struct.error, IndexError, UnicodeDecodeError) as exc:
+        raise LoopDataError(f'malformed {topic.name} message: {exc}') from None
+
+
+def measured_from_raw(raw: bytes) -> tuple[int, float, float, float, float]:
+    """(t_ns, pitch φ, pitch rate ω, applied fin, fin rate) of ``hsv/measured``, checked."""
+    t_ns, names, pos, vel, _ = _decode(MEASURED, raw, decode_joint_state)
+    phi, fin = _pick(MEASURED, t_ns, names, pos, (PITCH_JOINT, FIN_JOINT), 'position')
+    rate, fin_rate = _pick(MEASURED, t_ns, names, vel, (PITCH_JOINT, FIN_JOINT), 'velocity')
+    return t_ns, phi, rate, fin, fin_rate
+
+
+def fin_cmd_from_raw(raw: bytes) -> tuple[int, float]:
+    """(t_ns, δ command) of ``hsv/fin_cmd``, checked."""
+    t_ns, names, pos, _, _ = _decode(FIN_CMD, raw, decode_joint_state)
+    return t_ns, _pick(FIN_CMD, t_ns, names, pos, (FIN_JOINT,), 'position')[0]
+
+
+def named_from_raw(topic: Topic, raw: bytes, fields: Sequence[str]) -> tuple[int, tuple[float, ...]]:
+    """(t_ns, values of ``fields`` in that order) of a named-vector topic, checked."""
+    t_ns, names, pos, _, _ = _decode(topic, raw, decode_joint_state)
+    return t_ns, _pick(topic, t_ns, names, pos, fields, 'position')
+
+
+def reference_from_raw(raw: bytes) -> tuple[int, tuple[float, float, float]]:
+    """(t_ns, (φ_r, φ̇_r, φ̈_r)) of ``hsv/reference``, checked."""
+    t_ns, ref = _decode(REFERENCE, raw, decode_pitch_trajectory)
+    names = ('positions[0]', 'velocities[0]', 'accelerations[0]')
+    return t_ns, tuple(_finite(REFERENCE.name, n, v, t_ns) for n, v in zip(names, ref))
 
 
 def topic_table_markdown() -> str:

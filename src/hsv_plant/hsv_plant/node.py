@@ -29,7 +29,8 @@ class PlantNode(HsvNode):
         self.true_pub = self.create_publisher(JointState, T.TRUE_STATE.name, loop_qos())
         self.meas_pub = self.create_publisher(JointState, T.MEASURED.name, loop_qos())
         self.fin_sub = self.create_subscription(JointState, T.FIN_CMD.name,
-                                                self.guard(self.on_fin_cmd), loop_qos())
+                                                self.guard(self.on_fin_cmd), loop_qos(),
+                                                raw=True)
         self.ready_sub = self.create_subscription(String, T.READY.name, self.on_ready,
                                                   T.qos_profile(T.READY.qos))
         true_subs = 1 + (cfg.b0.source == 'live')   # recorder (+ ESO for live b0)
@@ -65,20 +66,20 @@ class PlantNode(HsvNode):
         for warning in self.core.new_warnings():
             self.get_logger().warning(warning)
 
-    def on_fin_cmd(self, msg: JointState) -> None:
-        t_ns = T.msg_stamp_ns(msg)
+    def on_fin_cmd(self, raw: bytes) -> None:
+        t_ns, fin = T.fin_cmd_from_raw(raw)
         if not self.running or t_ns != self.core.t_ns:
             self.fail(f'{T.FIN_CMD.name} stamped t = {T.seconds(t_ns):.6f} s while the plant is '
                       f'at t = {T.seconds(self.core.t_ns):.6f} s (step {self.core.k})', EXIT_LOOP)
             return
         if self.core.done:
             return
-        self.core.apply(T.joint_value(T.FIN_CMD, msg, T.FIN_JOINT))
+        self.core.apply(fin)
         self.publish_sample()
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(PlantNode, args))
+    sys.exit(run_node(PlantNode, args, 'plant'))
 
 
 if __name__ == '__main__':

@@ -18,19 +18,20 @@ class ReferenceNode(HsvNode):
         self.core = ReferenceCore(declare_config(self, ReferenceNodeConfig))
         self.pub = self.create_publisher(JointTrajectory, T.REFERENCE.name, loop_qos())
         self.sub = self.create_subscription(JointState, T.MEASURED.name,
-                                            self.guard(self.on_measured), loop_qos())
+                                            self.guard(self.on_measured), loop_qos(), raw=True)
         self.gate = ReadyGate(self, [(self.pub, len(T.REFERENCE.subscribers))], [(self.sub, 1)],
                               role='reference')
 
-    def on_measured(self, msg: JointState) -> None:
-        self.pub.publish(self.core.on_sample(T.msg_stamp_ns(msg)).raw)
+    def on_measured(self, raw: bytes) -> None:
+        t_ns = T.measured_from_raw(raw)[0]
+        self.pub.publish(self.core.on_sample(t_ns).raw)
 
     def poll(self) -> None:
         self.gate.poll()
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(ReferenceNode, args))
+    sys.exit(run_node(ReferenceNode, args, 'reference'))
 
 
 if __name__ == '__main__':

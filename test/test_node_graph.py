@@ -1,0 +1,228 @@
+"""The ROS 2 node graph, launch_testing style: processes on a domain of their own, assertions
+while they run, SIGINT → SIGTERM → SIGKILL shutdown, exit codes asserted afterwards."""
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness import Launcher, ros_launch  # noqa: F401  (fixture)
+from hsv_bringup.bag import iter_raw, load_run
+from hsv_bringup.offline import simulate
+from hsv_bringup.results import metrics_of
+from hsv_bringup.run import MODULES, params_file
+from hsv_bringup.scenario import load_scenario
+from hsv_msgs_py import topics as T
+
+pytestmark = pytest.mark.ros
+
+DURATION_S = 4.0          # shortened scenario: 401 samples, a few seconds of wall time
+SAMPLES = 401
+RUN_TIMEOUT_S = 120.0     # wall deadline of one shortened run on a loaded 2-core machine
+EQUAL_TOL = 1e-12         # node graph vs offline: same code, same order: we expect 0.0
+# Tracking bound over the first 4 s of the disturbed scenario (abrupt reference steps start
+# at 20 s, so this covers the start transient of the x̂(0) = 0 observer and the disturbance).
+MAX_ERR_DEG = 1.0
+WATCHDOG_S = 2.0
+
+
+def _scenario(name='disturbed', *extra):
+    return load_scenario(name, [f'duration_s={DURATION_S}', *extra])
+
+
+def start_graph(launch, scenario, controller, run_dir, roles=None, watchdog_s=5.0):
+    """Start the node set one process per node, as hsv-run does, from the same params file."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    params = params_file(scenario, controller, run_dir, watchdog_s)
+    roles = roles or [r for r in ('recorder', 'reference', 'eso', 'controller', 'plant')
+                      if r != 'controller' or controller != 'none']
+    for role in roles:
+        launch.start_module(role, MODULES[role], '--ros-args', '-r', f'__node:={role}',
+                            '--params-file', str(params))
+    return run_dir / 'bag'
+
+
+def decoded(bag):
+    """{(topic, stamp): (names, values...)} of every loop message, decoded."""
+    out = {}
+    for topic, t_ns, raw in iter_raw(bag):
+        if topic == T.CLOCK.name:
+            out[topic, t_ns] = T.stamp_of(raw)
+        elif topic == T.REFERENCE.name:
+            out[topic, t_ns] = T.decode_pitch_trajectory(raw)
+        else:
+            out[topic, t_ns] = T.decode_joint_state(raw)
+    return out
+
+
+def assert_bags_equal(a, b):
+    da, db = decoded(a), decoded(b)
+    assert set(da) == set(db), f'topics/stamps differ: {sorted(set(da) ^ set(db))[:5]}'
+    worst = 0.0
+    for key, va in da.items():
+        vb = db[key]
+        if isinstance(va, int):
+            assert va == vb
+            continue
+        assert va[0] == vb[0], key                     # stamp
+        flat_a = np.concatenate([np.asarray(x, dtype=float).ravel() for x in va[1:]
+                                 if not isinstance(x, list)])
+        flat_b = np.concatenate([np.asarray(x, dtype=float).ravel() for x in vb[1:]
+                                 if not isinstance(x, list)])
+        if len(va) > 2:
+            assert va[1] == vb[1], key                 # names
+        worst = max(worst, float(np.max(np.abs(flat_a - flat_b))) if flat_a.size else 0.0)
+    assert worst <= EQUAL_TOL, f'largest difference {worst:g}'
+    return worst
+
+
+@pytest.mark.parametrize('controller', ['backstepping', 'adrc'])
+def test_graph_run_equals_offline_run(ros_launch, tmp_path, controller):
+    scenario = _scenario()
+    bag = start_graph(ros_launch, scenario, controller, tmp_path / 'graph')
+    ros_launch.wait_for_output('recorder', r'run complete t_s=4\.000', RUN_TIMEOUT_S)
+    ros_launch.wait_for_output('plant', r'all nodes ready', 5.0)
+    ros_launch.shutdown()
+    ros_launch.assert_exit_codes()        # every node stops cleanly (0) on SIGINT
+    run = load_run(bag)
+    assert all(run.counts[t.name] == SAMPLES for t in T.LOOP)
+    assert metrics_of(run).max_err_deg < MAX_ERR_DEG
+    fields = set(run.internals)
+    assert ('gamma_hat' in fields) == (controller == 'backstepping')
+    assert ('kp_ps2' in fields) == (controller == 'adrc')
+    simulate(scenario, controller, tmp_path / 'offline')
+    assert assert_bags_equal(bag, tmp_path / 'offline') == 0.0
+
+
+def _cpu_hogs(seconds):
+    code = f'import time\nt = time.time() + {seconds}\nwhile time.time() < t: pass'
+    return [subprocess.Popen([sys.executable, '-c', code]) for _ in range(os.cpu_count() or 2)]
+
+
+def test_graph_deterministic_under_cpu_load(tmp_path):
+    """Two runs, one of them with every core busy, give identical message data."""
+    scenario = _scenario('disturbed', 'plant.pitch_noise_std_deg=0.01', 'plant.noise_seed=3')
+    bags = []
+    for i, loaded in enumerate((False, True)):
+        hogs = _cpu_hogs(RUN_TIMEOUT_S) if loaded else []
+        try:
+            with Launcher() as launch:
+                bags.append(start_graph(launch, scenario, 'backstepping', tmp_path / str(i)))
+                launch.wait_for_output('recorder', r'run complete', RUN_TIMEOUT_S)
+                launch.shutdown()
+                launch.assert_exit_codes()
+        finally:
+            for h in hogs:
+                h.kill()
+                h.wait()
+    assert assert_bags_equal(bags[0], bags[1]) == 0.0
+
+
+def test_none_mode_driven_by_a_user_controller(ros_launch, tmp_path):
+    scenario = _scenario('nominal')
+    bag = start_graph(ros_launch, scenario, 'none', tmp_path)
+    time.sleep(1.0)   # the plant must wait for the user's controller, not start without it
+    assert 'all nodes ready' not in ros_launch.processes['plant'].output()
+    ros_launch.start_module('user_controller', '_pd_controller', '--ros-args', '-p',
+                            'use_sim_time:=true')
+    ros_launch.wait_for_output('recorder', r'run complete', RUN_TIMEOUT_S)
+    ros_launch.shutdown()
+    ros_launch.assert_exit_codes()
+    run = load_run(bag)
+    assert run.counts[T.FIN_CMD.name] == SAMPLES and run.counts[T.INTERNALS.name] == 0
+    assert metrics_of(run).max_err_deg < MAX_ERR_DEG
+
+
+def test_nan_on_a_loop_topic_stops_the_run(ros_launch, tmp_path):
+    bag = start_graph(ros_launch, _scenario('nominal'), 'none', tmp_path, watchdog_s=WATCHDOG_S)
+    ros_launch.start_module('user_controller', '_pd_controller', '--nan-at-step', '123')
+    ros_launch.wait_for_output('plant', r'plant: error: non-finite value on hsv/fin_cmd: '
+                               r'position\[elevator\] = nan at t = 1\.230000 s', RUN_TIMEOUT_S)
+    ros_launch.wait_for_output('recorder', r'went silent', RUN_TIMEOUT_S)
+    ros_launch.shutdown()
+    codes = ros_launch.exit_codes
+    assert codes['plant'] == 3 and codes['recorder'] == 4
+    run = load_run(bag)   # closed and readable, up to the failing step
+    assert run.counts[T.MEASURED.name] == 124
+
+
+@pytest.mark.parametrize('how', ['crash', 'hang'])
+def test_silent_eso_trips_the_watchdog(ros_launch, tmp_path, how):
+    bag = start_graph(ros_launch, load_scenario('nominal', ['duration_s=150']), 'backstepping',
+                      tmp_path, watchdog_s=WATCHDOG_S)
+    ros_launch.wait_for_output('recorder', r'progress t_s=[1-9]', RUN_TIMEOUT_S)
+    eso = ros_launch.processes['eso']
+    eso.signal_group(signal.SIGKILL if how == 'crash' else signal.SIGSTOP)
+    t0 = time.monotonic()
+    line = ros_launch.wait_for_output(
+        'recorder', r'recorder: error: watchdog: .*hsv/eso/estimate \(from eso\) went silent: '
+        r'last step (\d+)', WATCHDOG_S + 10.0)
+    assert time.monotonic() - t0 < WATCHDOG_S + 5.0
+    last_step = int(line.group(1))
+    ros_launch.wait_for_output('recorder', r'bag closed', 10.0)
+    if how == 'hang':
+        eso.signal_group(signal.SIGCONT)
+    ros_launch.shutdown()
+    assert ros_launch.exit_codes['recorder'] == 4
+    run = load_run(bag)   # closed, readable, everything up to that step
+    assert run.counts[T.ESTIMATE.name] == last_step + 1
+    # The plant is one step ahead (L + 2 samples), or two when the killed ESO's last estimate
+    # reached the controller but not the recorder (delivery to each reader is separate).
+    assert last_step + 2 <= run.counts[T.MEASURED.name] <= last_step + 3
+
+
+def test_bad_parameter_stops_node_with_one_line_error(ros_launch):
+    plant = ros_launch.start_module('plant', 'hsv_plant.node', '--ros-args', '-p',
+                                    'plant.mass_scale:=-1.0')
+    ros_launch.wait_for_output(plant, r'error', 20.0)
+    deadline = time.monotonic() + 10.0
+    while plant.returncode is None and time.monotonic() < deadline:
+        time.sleep(0.05)   # it stops by itself
+    ros_launch.shutdown()
+    assert ros_launch.exit_codes['plant'] == 2
+    errors = [line for line in plant.lines() if 'error' in line]
+    assert errors == ['plant: error: parameter plant.mass_scale = -1.0 is out of range: '
+                      'allowed (0, 10]']
+
+
+def _alive_with(arg):
+    pids = []
+    for d in Path('/proc').iterdir():
+        if d.name.isdigit():
+            try:
+                if arg in (d / 'cmdline').read_bytes().decode(errors='replace'):
+                    pids.append(int(d.name))
+            except OSError:
+                pass
+    return pids
+
+
+def test_run_script_ctrl_c_stops_everything_and_keeps_the_bag(ros_launch, tmp_path):
+    run_dir = tmp_path / 'run'
+    run = ros_launch.start_module('run', 'hsv_bringup.run', '--scenario', 'nominal', '--out',
+                                  str(run_dir), '--domain-id', str(ros_launch.domain_id))
+    ros_launch.wait_for_output(run, r't = +[1-9]\d*\.\d+ / 150 s', RUN_TIMEOUT_S)
+    os.kill(run.pid, signal.SIGINT)           # Ctrl-C reaches the script (its own group)
+    ros_launch.wait_for_output(run, r'bag closed \(readable', 30.0)
+    ros_launch.shutdown()
+    assert ros_launch.exit_codes['run'] == 130
+    assert _alive_with(str(run_dir / 'params.yaml')) == []    # no node outlives the script
+    data = load_run(run_dir / 'bag')
+    assert data.counts[T.MEASURED.name] > 100
+
+
+def test_run_script_swaps_controller_and_prints_results(ros_launch, tmp_path):
+    run = ros_launch.start_module('run', 'hsv_bringup.run', '--controller', 'adrc',
+                                  '--scenario', 'nominal', '--duration', '2', '--out',
+                                  str(tmp_path / 'run'), '--domain-id',
+                                  str(ros_launch.domain_id))
+    ros_launch.wait_for_output(run, r'nominal/adrc/node graph \|', RUN_TIMEOUT_S)
+    ros_launch.shutdown()
+    assert ros_launch.exit_codes['run'] == 0
+    assert 'adrc (eq. 36 standard form, gains paper' in run.output()
+    assert (tmp_path / 'run' / 'metrics.json').exists()
