@@ -56,5 +56,18 @@
         </builtin>
       </rtps>
     </participant>
+
+    <!-- Writers announce (heartbeat) every 100 ms instead of Fast DDS's 3 s, so a reliable
+         writer learns that its last samples were received without waiting seconds: the
+         replay tool's final "everything acknowledged" wait and shutdowns are quick. Loop
+         traffic is unaffected (readers acknowledge data as it arrives). -->
+    <data_writer profile_name="hsv_default_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>100000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>

@@ -112,10 +112,14 @@ def test_graph_deterministic_under_cpu_load(tmp_path):
         hogs = _cpu_hogs(RUN_TIMEOUT_S) if loaded else []
         try:
             with Launcher() as launch:
-                bags.append(start_graph(launch, scenario, 'backstepping', tmp_path / str(i)))
-                launch.wait_for_output('recorder', r'run complete', RUN_TIMEOUT_S)
-                launch.shutdown()
-                launch.assert_exit_codes()
+                try:
+                    bags.append(start_graph(launch, scenario, 'backstepping', tmp_path / str(i)))
+                    launch.wait_for_output('recorder', r'run complete', RUN_TIMEOUT_S)
+                    launch.shutdown()
+                    launch.assert_exit_codes()
+                except BaseException:
+                    print(f'[domain {launch.domain_id}]\n{launch.report()}')
+                    raise
         finally:
             for h in hogs:
                 h.kill()

@@ -138,6 +138,7 @@ def test_bag_and_option_errors_exit_2_before_ros(bag, tmp_path, capsys):
              ([str(tmp_path / 'junk')], 'no metadata.yaml'),
              ([str(bag), '--topics', 'hsv/nope'], 'its topics are'),
              ([str(bag), '--remap', 'hsv/measured'], 'OLD:=NEW'),
+             ([str(bag), '--start-offset', '5'], 'past the last selected message'),
              ([str(bag), '--wait-for', 'hsv/eso/estimate:=1', '--exclude', 'hsv/eso/estimate'],
               'not a published topic')]
     for argv, needle in cases:
@@ -222,13 +223,11 @@ def test_live_eso_reestimates_the_recorded_estimate(ros_launch: Launcher, tmp_pa
     # The replayed inputs were recorded unchanged, and nothing else was published as estimate.
     for topic in (T.MEASURED.name, T.TRUE_STATE.name, T.FIN_CMD.name):
         assert _decoded(new_bag, topic) == _decoded(src, topic), topic
-    # /clock came from the replay: one tick per sample stamp. At --rate 0 its KEEP_LAST 100
-    # history may drop ticks a slow reader has not acknowledged, so only inclusion and the
-    # final tick (the recorder ends on it) are certain.
-    stamps = [t for t, *_ in recorded]
+    # /clock came from the replay: one tick per sample stamp, none lost (contract QoS of
+    # /clock is RELIABLE KEEP_ALL, like the loop topics).
     clock = [m.clock.sec * T.NS_PER_S + m.clock.nanosec
              for _t, _n, m in iter_messages(new_bag, (T.CLOCK.name,))]
-    assert set(clock) <= set(stamps) and clock[-1] == stamps[-1]
+    assert clock == [t for t, *_ in recorded]
 
 
 @pytest.mark.ros

@@ -14,6 +14,8 @@ ROS_FREE_MODULES = [
     'hsv_controller.backstepping', 'hsv_controller.adrc', 'hsv_controller.gains',
     'hsv_controller.tuning', 'hsv_controller.core',
     'hsv_bringup.scenario', 'hsv_bringup.metrics', 'hsv_bringup.bag', 'hsv_bringup.offline',
+    'hsv_bringup.results', 'hsv_bringup.run', 'hsv_bringup.recorder', 'hsv_bringup.compare', 'hsv_bringup.inspect',
+    'hsv_bringup.replay',
 ]
 
 # Run in a fresh interpreter where importing rclpy fails loudly, then check it stayed absent.

@@ -17,5 +17,5 @@ setup(
     maintainer_email='gnc@example.com',
     description='Scenarios, the offline closed-loop runner, the recorder and run orchestration, metrics and bag tools.',
     license='Apache-2.0',
-    entry_points={'console_scripts': ['recorder_node = hsv_bringup.recorder:main', 'hsv-simulate = hsv_bringup.offline:main', 'hsv-run = hsv_bringup.run:main']},
+    entry_points={'console_scripts': ['recorder_node = hsv_bringup.recorder:main', 'hsv-simulate = hsv_bringup.offline:main', 'hsv-run = hsv_bringup.run:main', 'hsv-compare = hsv_bringup.compare:main', 'hsv-inspect = hsv_bringup.inspect:main', 'hsv-replay = hsv_bringup.replay:main']},
 )

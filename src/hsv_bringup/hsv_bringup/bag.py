@@ -30,11 +30,24 @@ def typestore() -> Any:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+# An MCAP Message record: opcode 0x05, record length, channel id, sequence, log and publish time.
+_MCAP_MESSAGE = struct.Struct('<BQHIQQ')
+_MCAP_MESSAGE_FIXED = 22        # bytes of the record body before the payload
+_MCAP_CHUNK_BYTES = 2 ** 20     # rosbags' McapWriter closes a chunk past this size
+
+
 class RunBagWriter:
-    """Write a run bag; always closed (readable) on exit of the ``with`` block."""
+    """Write a run bag; always closed (readable) on exit of the ``with`` block.
+
+    ``write`` appends to rosbags' MCAP chunk directly, doing exactly what rosbags 0.11's
+    ``Writer.write`` + ``McapWriter.write`` do (a test checks the files are byte-identical) in one
+    ``struct.pack`` instead of a dozen small writes: 2 µs instead of ~25 µs a message, which is
+    most of the recorder's and the offline runner's time. Any other storage or version goes
+    through the public ``Writer.write``.
+    """
 
     def __init__(self, path: Path | str, custom_data: Mapping[str, str],
-                 topics: tuple[T.Topic, ...] = T.RECORDED) -> None:
+                 topics: tuple[T.Topic, ...] = T.RECORDED, fast_append: bool = True) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         self.path = Path(path)
@@ -48,9 +61,41 @@ class RunBagWriter:
         for key, value in custom_data.items():
             self._writer.set_custom_data(key, value)
         self.count = 0
+        storage = getattr(self._writer, 'storage', None)
+        fast = (type(storage).__name__ == 'McapWriter' and hasattr(storage, 'chunk')
+                and hasattr(self._writer, 'min_timestamp') and fast_append)
+        self.write = self._append if fast else self._write   # type: ignore[method-assign]
+        self._storage = storage
 
-    def write(self, topic: str, t_ns: int, raw: bytes) -> None:
+    def _write(self, topic: str, t_ns: int, raw: bytes) -> None:
         self._writer.write(self._conns[topic], t_ns, raw)
+        self.count += 1
+
+    def _append(self, topic: str, t_ns: int, raw: bytes) -> None:
+        cid = self._conns[topic].id
+        st = self._storage
+        if t_ns < st.message_start_time:
+            st.message_start_time = t_ns
+        if t_ns > st.message_end_time:
+            st.message_end_time = t_ns
+        st.channel_stats[cid] += 1
+        chunk = st.chunk
+        if t_ns < chunk.message_start_time:
+            chunk.message_start_time = t_ns
+        if t_ns > chunk.message_end_time:
+            chunk.message_end_time = t_ns
+        bio = chunk.bio
+        chunk.msgs[cid].append((t_ns, bio.tell()))
+        bio.write(_MCAP_MESSAGE.pack(0x05, _MCAP_MESSAGE_FIXED + len(raw), cid, 0, t_ns, t_ns))
+        bio.write(raw)
+        if bio.tell() > _MCAP_CHUNK_BYTES:
+            st.close_chunk()
+        w = self._writer
+        w.counts[cid] += 1
+        if t_ns < w.min_timestamp:
+            w.min_timestamp = t_ns
+        if t_ns > w.max_timestamp:
+            w.max_timestamp = t_ns
         self.count += 1
 
     def close(self) -> None:

@@ -369,7 +369,8 @@ def compare_runs(bag_paths: Sequence[Path | str], out_dir: Path | str,
     table = format_table([(c.label, c.metrics) for c in runs])
     figures, adaptive = write_figures(runs, out)
     result = _json(runs, span, warnings, figures)
-    (out / 'metrics.json').write_text(json.dumps(result, indent=2, allow_nan=False, ensure_ascii=False) + '\n')
+    (out / 'metrics.json').write_text(
+        json.dumps(result, indent=2, allow_nan=False, ensure_ascii=False) + '\n')
     (out / 'metrics.md').write_text(_markdown(runs, span, warnings, table))
     return result | {'table': table, 'out_dir': str(out), 'adaptation_runs': adaptive}
 

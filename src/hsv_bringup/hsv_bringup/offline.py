@@ -30,9 +30,24 @@ from hsv_bringup.results import new_run_dir, report
 from hsv_bringup.scenario import Scenario, load_scenario, node_configs, run_info
 
 
-def simulate(scenario: Scenario, controller: str, bag_path: Path | str,
+class _NoBag:
+    """Stands in for the bag when only the loop's speed is of interest (benchmarks)."""
+
+    def write(self, topic: str, t_ns: int, raw: bytes) -> None:
+        pass
+
+    def __enter__(self) -> '_NoBag':
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
+
+def simulate(scenario: Scenario, controller: str, bag_path: Path | str | None,
              progress: Callable[[float], None] | None = None) -> int:
-    """Run the closed loop for the whole scenario, writing a run bag. Returns the samples."""
+    """Run the closed loop for the whole scenario, writing a run bag (``None``: no bag).
+
+    Returns the number of samples."""
     if controller not in LAWS:
         raise ConfigError(f'controller {controller!r} is not allowed offline: allowed '
                           + ', '.join(LAWS))
@@ -49,7 +64,7 @@ def simulate(scenario: Scenario, controller: str, bag_path: Path | str,
     ref_topic, est_topic, fin_topic, int_topic = (T.REFERENCE.name, T.ESTIMATE.name,
                                                   T.FIN_CMD.name, T.INTERNALS.name)
     every = max(1, plant.final_step // 20)
-    with RunBagWriter(bag_path, custom) as bag:
+    with RunBagWriter(bag_path, custom) if bag_path is not None else _NoBag() as bag:
         write = bag.write
         while True:
             p = plant.outputs()

@@ -15,8 +15,6 @@ from dataclasses import dataclass
 
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import param, validate
-from hsv_msgs_py.rosnode import (EXIT_WATCHDOG, HsvNode, NodeFailure, ReadyGate,
-                                 declare_config, run_node)
 
 
 @dataclass(frozen=True)
@@ -40,28 +38,37 @@ class RecorderConfig:
         validate(self)
 
 
-# Causal order of the loop within one step: the first topic behind the others is the silent one.
-CAUSAL_ORDER = (T.MEASURED, T.TRUE_STATE, T.REFERENCE, T.ESTIMATE, T.FIN_CMD)
+# Causal order of the loop within one step, after the plant's measurement of that step.
+CAUSAL_ORDER = (T.TRUE_STATE, T.REFERENCE, T.ESTIMATE, T.FIN_CMD)
 
 
 def silent_topic(last_ns: dict[str, int | None], period_ns: int) -> str:
-    """Describe which loop topic stopped the loop, from the last stamp seen per topic."""
-    seen = [v for v in last_ns.values() if v is not None]
-    newest = max(seen) if seen else None
+    """Describe which loop topic stopped the loop, from the last stamp seen per topic.
+
+    The plant's measurement of step k starts the step; the first topic in causal order that has
+    not reached k is the silent one (the reference runs one step ahead, so it is behind only
+    when its node stopped). If every topic has reached k, the plant did not take the step.
+    """
+    meas = last_ns.get(T.MEASURED.name)
+    if meas is None:
+        return f'{T.MEASURED.name} (from plant) never published: the loop did not start'
+    step = meas // period_ns
     for topic in CAUSAL_ORDER:
         last = last_ns.get(topic.name)
-        if last is None or last != newest:
+        if last is None or last < meas:
             where = ('never published' if last is None
                      else f'last step {last // period_ns} (t = {T.seconds(last):.2f} s)')
-            return (f'{topic.name} (from {topic.publisher}) went silent: {where}; newest loop '
-                    f'data is step {newest // period_ns if newest is not None else "-"}')
-    step = newest // period_ns if newest is not None else '-'
+            return (f'{topic.name} (from {topic.publisher}) went silent: {where}; the plant is '
+                    f'at step {step}')
     return (f'{T.MEASURED.name} (from plant) went silent: the plant did not publish step '
-            f'{step + 1 if newest is not None else 0} after receiving {T.FIN_CMD.name} '
-            f'for step {step}')
+            f'{step + 1} after receiving {T.FIN_CMD.name} for step {step}')
 
 
 def build_node(cfg: RecorderConfig | None = None):  # noqa: ANN201 - rclpy Node subclass
+    # rclpy only here: run.py imports RecorderConfig from this module without ROS.
+    from hsv_msgs_py.rosnode import (EXIT_WATCHDOG, HsvNode, NodeFailure, ReadyGate,
+                                     declare_config)
+
     from hsv_bringup.bag import RUN_KEY, SCENARIO_KEY, RunBagWriter
 
     class Recorder(HsvNode):
@@ -86,6 +93,7 @@ def build_node(cfg: RecorderConfig | None = None):  # noqa: ANN201 - rclpy Node 
             self.gate = ReadyGate(self, [], [(s, 1) for s in self.subs], role='recorder')
             self.started_wall = time.monotonic()
             self.last_msg_wall: float | None = None
+            self.first_msg_wall: float | None = None
             self.newest_ns = -1
 
         def _writer_for(self, topic: str):  # noqa: ANN202
@@ -95,13 +103,17 @@ def build_node(cfg: RecorderConfig | None = None):  # noqa: ANN201 - rclpy Node 
                 self.bag.write(topic, t_ns, raw)
                 self.last_ns[topic] = t_ns
                 self.last_msg_wall = time.monotonic()
+                if self.first_msg_wall is None:
+                    self.first_msg_wall = self.last_msg_wall
                 if t_ns > self.newest_ns:
                     self.newest_ns = t_ns
                 if t_ns >= self.final_ns and all(
                         v is not None and v >= self.final_ns for v in self.last_ns.values()):
                     self.finish()
                     self._progress()
-                    print(f'run complete t_s={T.seconds(t_ns):.3f}', flush=True)
+                    loop_s = self.last_msg_wall - self.first_msg_wall
+                    print(f'run complete t_s={T.seconds(t_ns):.3f} loop_wall_s={loop_s:.3f}',
+                          flush=True)
             return write
 
         def poll(self) -> None:
@@ -138,6 +150,8 @@ def build_node(cfg: RecorderConfig | None = None):  # noqa: ANN201 - rclpy Node 
 
 
 def main(args: list[str] | None = None) -> None:
+    from hsv_msgs_py.rosnode import run_node
+
     sys.exit(run_node(build_node, args, 'recorder'))
 
 

@@ -1,4 +1,4 @@
-"""Replay a run bag on its topics, with ``/clock`` driven from the bag (like ``ros2 bag play --clock``).
+"""Replay a run bag on its topics, ``/clock`` driven from the bag (as ``ros2 bag play --clock``).
 
 ``hsv-replay BAG [--rate R] [--loop] [--topics T [T ...] | --exclude T [T ...]]
 [--start-offset S] [--remap OLD:=NEW ...] [--no-clock] [--wait-for-subscribers N]
@@ -85,6 +85,7 @@ PUBLISH_STALL_S = 10.0       # wall time a full KEEP_ALL history may refuse publ
 STALL_RETRY_S = 0.002        # retry period of a refused publish
 EXIT_STALLED = 3
 CLOCK_TOPIC = T.CLOCK.name
+CONTRACT = {_name.lstrip('/'): _topic for _name, _topic in T.BY_NAME.items()}
 
 
 # --------------------------------------------------------------------------------------------
@@ -254,6 +255,7 @@ class LoadedBag:
     types: dict[str, str]                       # bag topic -> message type
     messages: list[tuple[str, int, bytes]]      # selected topics only, bag order
     selected: list[str]
+    start_ns: int                               # the bag's first message (all topics)
 
 
 class Player:
@@ -272,7 +274,7 @@ class Player:
         self.node = rclpy.create_node('replay', context=context)
         self.pubs: dict[str, Any] = {}
         for topic in selected:
-            contract = T.BY_NAME.get(topic) or T.BY_NAME.get(_norm(topic))
+            contract = CONTRACT.get(_norm(topic))
             qos = T.qos_profile(contract.qos if contract else T.QOS_LOOP)
             self.pubs[output_name(topic, opts)] = self.node.create_publisher(
                 T.message_class(types[topic]), output_name(topic, opts), qos)
@@ -281,7 +283,7 @@ class Player:
             self.clock_pub = self.node.create_publisher(
                 T.message_class(T.CLOCK.type_name), output_name(CLOCK_TOPIC, opts),
                 T.qos_profile(T.CLOCK.qos))
-        self.first_ns = min((t for _, t, _ in self.messages), default=0)
+        self.first_ns = loaded.start_ns
         self.ready_roles: set[str] = set()
         self.stalls = 0
         self.executor = None
@@ -420,6 +422,7 @@ def load_bag(bag: Path | str, opts: ReplayOptions) -> LoadedBag:
     reader = open_reader(b)
     try:
         types = {c.topic: c.msgtype for c in reader.connections}
+        start_ns = int(reader.start_time) if reader.message_count else 0
     finally:
         reader.close()
     selected = select_topics(list(types), opts)
@@ -443,7 +446,11 @@ def load_bag(bag: Path | str, opts: ReplayOptions) -> LoadedBag:
                 for topic, t_ns, raw in iter_raw(b, tuple(selected))]
     if not messages:
         raise BagError(f'{b} holds no messages on the selected topics')
-    return LoadedBag(b, types, messages, selected)
+    last_ns = max(t for _, t, _ in messages)
+    if start_ns + round(opts.start_offset_s * T.NS_PER_S) > last_ns:
+        raise BagError(f'--start-offset {opts.start_offset_s:g} s is past the last selected '
+                       f'message (t = {format_ns(last_ns)} s, bag start {format_ns(start_ns)} s)')
+    return LoadedBag(b, types, messages, selected, start_ns)
 
 
 def play(bag: Path | str | LoadedBag, opts: ReplayOptions, domain_id: int) -> int:
@@ -480,8 +487,10 @@ def play(bag: Path | str | LoadedBag, opts: ReplayOptions, domain_id: int) -> in
             total += player.play_once()
             if not opts.loop:
                 break
-        print(f'replay: published {total} messages in {time.monotonic() - start:.3f} s',
-              flush=True)
+        stalls = (f' (waited {player.stalls} times for slow subscribers to make room)'
+                  if player.stalls else '')
+        print(f'replay: published {total} messages in {time.monotonic() - start:.3f} s'
+              + stalls, flush=True)
         acked = player.wait_acked()   # reliable readers have everything before we leave
         if not acked:
             print(f'hsv-replay: warning: subscribers had not acknowledged every message '

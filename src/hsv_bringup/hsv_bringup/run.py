@@ -156,6 +156,7 @@ def run(scenario: Scenario, controller: str, run_dir: Path, domain_id: int,
     start = time.monotonic()
     code = 1
     sim_t = 0.0
+    loop_wall_s = math.nan
     try:
         for role in roles:
             argv = [sys.executable, '-m', MODULES[role], '--ros-args', '-r', f'__node:={role}',
@@ -166,18 +167,21 @@ def run(scenario: Scenario, controller: str, run_dir: Path, domain_id: int,
             print(f'hsv-run: {len(procs)} nodes in ROS domain {domain_id} '
                   f"({', '.join(roles)}); logs in {log_dir}", file=sys.stderr, flush=True)
         while True:
+            rc = recorder.proc.poll()
+            if rc is not None:
+                recorder._reader.join(timeout=2.0)   # read its last lines too
             while recorder.lines:
                 line = recorder.lines.popleft()
-                if line.startswith('progress t_s='):
+                if line.startswith('run complete'):
+                    loop_wall_s = float(line.split('loop_wall_s=')[1])
+                elif line.startswith('progress t_s='):
                     sim_t = float(line.split()[1].split('=')[1])
                     wall = time.monotonic() - start
                     if not quiet:
                         print(f'  t = {sim_t:7.2f} / {scenario.duration_s:g} s   real-time '
                               f'factor {sim_t / wall if wall > 0 else math.inf:6.1f}',
                               file=sys.stderr, flush=True)
-            rc = recorder.proc.poll()
             if rc is not None:
-                recorder._reader.join(timeout=2.0)
                 if rc == 0:
                     code = 0
                 else:
@@ -200,7 +204,10 @@ def run(scenario: Scenario, controller: str, run_dir: Path, domain_id: int,
     bag = run_dir / 'bag'
     if code == 0:
         print(f'node graph: {scenario.duration_s:g} s simulated in {wall:.2f} s (real-time '
-              f'factor {scenario.duration_s / wall:.1f})', file=sys.stderr)
+              f'factor {scenario.duration_s / wall:.1f}; the loop alone {loop_wall_s:.2f} s, '
+              f'real-time factor {scenario.duration_s / loop_wall_s:.1f}, '
+              f'{1e6 * loop_wall_s / (scenario.duration_s * scenario.sample_rate_hz):.0f} µs '
+              'a step)', file=sys.stderr)
         print(report(run_dir, bag))
     elif bag.exists():
         print(f'hsv-run: bag closed (readable, up to t = {sim_t:.2f} s): {bag}',

@@ -159,7 +159,9 @@ def node_configs(s: Scenario, controller: str) -> NodeConfigs:
         sample_rate_hz=s.sample_rate_hz, law=controller, backstepping=s.controller.backstepping,
         adrc=s.controller.adrc)
     return NodeConfigs(plant=plant,
-                       reference=ReferenceNodeConfig(reference=s.reference,
+                       reference=ReferenceNodeConfig(sample_rate_hz=s.sample_rate_hz,
+                                                     duration_s=s.duration_s,
+                                                     reference=s.reference,
                                                      initial_pitch_rad=phi0),
                        eso=EsoNodeConfig(sample_rate_hz=s.sample_rate_hz, eso=s.eso, b0=b0),
                        controller=ctrl, initial_pitch_rad=phi0, schedule=schedule)

@@ -182,7 +182,7 @@ def stamp_of(raw: bytes) -> int:
 
 QOS_LOOP = 'loop'      # RELIABLE, KEEP_ALL, VOLATILE: lock-step loop data, nothing may drop
 QOS_CLOCK = 'clock'    # RELIABLE, KEEP_ALL, VOLATILE: /clock; best-effort readers match too
-QOS_LATCHED = 'latched'  # RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL: readiness / run status
+QOS_LATCHED = 'latched'  # RELIABLE, KEEP_LAST 16, TRANSIENT_LOCAL: readiness announcements
 
 
 @dataclass(frozen=True)
@@ -209,8 +209,9 @@ TRUE_STATE_FIELDS = (
 )
 ESTIMATE_FIELDS = ('x1_hat_rad', 'x2_hat_radps', 'f_hat_radps2', 'b0_radps2')
 
-CLOCK = Topic('/clock', ClockCodec.type_name, QOS_CLOCK, 'plant', ('all nodes', 'recorder'),
-              (), 'simulated time t_k; ticks once per sample, before the sample\'s data',
+CLOCK = Topic('/clock', ClockCodec.type_name, QOS_CLOCK, 'plant',
+              ('recorder', 'every node (use_sim_time)'), (),
+              "simulated time t_k; ticks once per sample, right after the sample's data",
               on_loop=False)
 MEASURED = Topic(
     'hsv/measured', JointStateCodec.type_name, QOS_LOOP, 'plant',
@@ -225,8 +226,8 @@ TRUE_STATE = Topic(
 REFERENCE = Topic(
     'hsv/reference', PitchTrajectoryCodec.type_name, QOS_LOOP, 'reference',
     ('controller', 'recorder'), (PITCH_JOINT,),
-    'reference at t_k, one point: positions [φ_r rad], velocities [φ̇_r rad/s], '
-    'accelerations [φ̈_r rad/s²]')
+    'reference at t_k (sent while sample k−1 runs: it depends on time only), one point: '
+    'positions [φ_r rad], velocities [φ̇_r rad/s], accelerations [φ̈_r rad/s²]')
 ESTIMATE = Topic(
     'hsv/eso/estimate', JointStateCodec.type_name, QOS_LOOP, 'eso', ('controller', 'recorder'),
     ESTIMATE_FIELDS,
@@ -272,7 +273,10 @@ def qos_profile(kind: str) -> Any:
         return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
     if kind == QOS_LATCHED:
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+        # Depth 16, not 1: a reader's KEEP_LAST history is shared by all writers of the topic,
+        # so with depth 1 ready messages of several nodes arriving together overwrite each
+        # other and the plant would wait forever for the ones it lost.
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=16,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
     raise ValueError(f'unknown QoS kind {kind!r}: allowed {QOS_LOOP}, {QOS_CLOCK}, {QOS_LATCHED}')

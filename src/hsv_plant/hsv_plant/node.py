@@ -40,6 +40,7 @@ class PlantNode(HsvNode):
         self.waiting = {r.strip() for r in cfg.wait_for_roles.split(',') if r.strip()}
         self.timeout_s = cfg.startup_timeout_s
         self.started_wall = time.monotonic()
+        self.next_report = self.started_wall + 5.0
         self.running = False
 
     def on_ready(self, msg: String) -> None:
@@ -53,16 +54,20 @@ class PlantNode(HsvNode):
             self.running = True
             self.get_logger().info('all nodes ready: starting at t = 0')
             self.publish_sample()
-        elif time.monotonic() - self.started_wall > self.timeout_s:
+        elif time.monotonic() > self.next_report:
+            self.next_report = time.monotonic() + 5.0
+            self.get_logger().info('waiting for: ' + '; '.join(
+                self.gate.missing() + [f'ready from {r}' for r in sorted(self.waiting)]))
+        if not self.running and time.monotonic() - self.started_wall > self.timeout_s:
             missing = self.gate.missing() + [f'no ready from {r}' for r in sorted(self.waiting)]
             self.fail(f'start-up timed out after {self.timeout_s:g} s: ' + '; '.join(missing),
                       EXIT_WATCHDOG)
 
     def publish_sample(self) -> None:
         out = self.core.outputs()
-        self.clock_pub.publish(out.clock_raw)
-        self.true_pub.publish(out.true_state_raw)
         self.meas_pub.publish(out.measured_raw)
+        self.true_pub.publish(out.true_state_raw)
+        self.clock_pub.publish(out.clock_raw)
         for warning in self.core.new_warnings():
             self.get_logger().warning(warning)
 

@@ -14,6 +14,9 @@ from hsv_reference.profiles import ReferenceConfig, ReferenceSample, make_profil
 class ReferenceNodeConfig:
     """What the reference node needs (ROS parameters of node ``reference``)."""
 
+    sample_rate_hz: float = param(100.0, unit='Hz', doc='loop sample rate', lo=1.0, hi=1e4)
+    duration_s: float = param(150.0, unit='s', doc='run length: the last sample is at this time',
+                              lo=0.0, lo_open=True, hi=1e5)
     reference: ReferenceConfig = param(ReferenceConfig(), doc='pitch reference profile')
     initial_pitch_rad: float = param(0.0, unit='rad', doc='phi_0: the trim pitch at t = 0 '
                                      '(derived from the scenario by the run tools)',
@@ -33,6 +36,8 @@ class ReferenceCore:
 
     def __init__(self, cfg: ReferenceNodeConfig) -> None:
         self.profile = make_profile(cfg.reference, cfg.initial_pitch_rad)
+        self.period_ns = T.sample_time_ns(cfg.sample_rate_hz)
+        self.final_ns = round(cfg.duration_s * T.NS_PER_S / self.period_ns) * self.period_ns
 
     def on_sample(self, t_ns: int) -> ReferenceOutput:
         s = self.profile.sample(T.seconds(t_ns))

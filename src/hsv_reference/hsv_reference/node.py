@@ -1,4 +1,12 @@
-"""Reference node: publishes φ_r, φ̇_r, φ̈_r for every sample the plant announces (thin plumbing)."""
+"""Reference node: publishes φ_r, φ̇_r, φ̈_r for every sample (thin plumbing).
+
+The reference is a function of time alone, so it is kept off the loop's critical path: when the
+plant's measurement of sample k arrives, the node publishes the reference of sample k+1 (and, at
+k = 0, of sample 0 first). The controller pairs messages by stamp, so it simply holds the next
+reference until the sample's measurement and estimate arrive. (It is triggered by the
+measurement rather than by ``/clock`` because the measurement's readers are counted exactly at
+start-up, so no first sample can be lost to a half-matched connection.)
+"""
 from __future__ import annotations
 
 import sys
@@ -24,7 +32,10 @@ class ReferenceNode(HsvNode):
 
     def on_measured(self, raw: bytes) -> None:
         t_ns = T.measured_from_raw(raw)[0]
-        self.pub.publish(self.core.on_sample(t_ns).raw)
+        if t_ns == 0:
+            self.pub.publish(self.core.on_sample(0).raw)
+        if t_ns < self.core.final_ns:
+            self.pub.publish(self.core.on_sample(t_ns + self.core.period_ns).raw)
 
     def poll(self) -> None:
         self.gate.poll()

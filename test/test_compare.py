@@ -1,0 +1,168 @@
+"""hsv-compare: metrics table (Markdown, JSON), overlay figures, overlap handling, bag errors."""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import struct
+import subprocess
+import sys
+
+import pytest
+
+from hsv_msgs_py import topics as T
+
+from hsv_bringup.bag import RunBagWriter, load_run
+from hsv_bringup.compare import DPI, EXIT_ERROR, FIGURES, compare_runs, load_runs, main
+from hsv_bringup.metrics import COLUMNS, compute_metrics
+from hsv_bringup.offline import simulate
+from hsv_bringup.results import label, metrics_of
+from hsv_bringup.scenario import load_scenario
+
+SHORT_S = 2.0     # 201 samples
+LONG_S = 3.0      # a longer run of another scenario: compared over the first 2 s
+FIG_WIDTH_IN = 9.0
+PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+
+
+def _png_size(path):
+    data = path.read_bytes()
+    assert data[:8] == PNG_MAGIC, f'{path.name} is not a PNG'
+    return struct.unpack('>II', data[16:24])
+
+
+@pytest.fixture(scope='module')
+def bags(tmp_path_factory):
+    root = tmp_path_factory.mktemp('compare')
+    out = {}
+    for key, scenario, controller, duration in (
+            ('adrc', 'nominal', 'adrc', SHORT_S), ('bs', 'nominal', 'backstepping', SHORT_S),
+            ('dist', 'disturbed', 'backstepping', LONG_S)):
+        run_dir = root / key
+        run_dir.mkdir()
+        simulate(load_scenario(scenario, [f'duration_s={duration}']), controller,
+                 run_dir / 'bag')
+        out[key] = run_dir
+    return out
+
+
+@pytest.fixture(scope='module')
+def compared(bags, tmp_path_factory):
+    out = tmp_path_factory.mktemp('compare-out')
+    warnings = []
+    # one run given as its run directory, one as the bag directory itself
+    result = compare_runs([bags['adrc'], bags['bs'] / 'bag'], out, warn=warnings.append)
+    return result, out, warnings
+
+
+def test_metrics_json_and_markdown(compared, bags):
+    result, out, warnings = compared
+    assert warnings == [] and result['warnings'] == []
+    data = json.loads((out / 'metrics.json').read_text())
+    assert data['span_s'] == [0.0, SHORT_S]
+    runs = {r['label']: r for r in data['runs']}
+    assert list(runs) == ['nominal/adrc/offline', 'nominal/backstepping/offline']
+    for key, controller in (('adrc', 'adrc'), ('bs', 'backstepping')):
+        run = load_run(bags[key] / 'bag')
+        r = runs[label(run)]
+        assert (r['scenario'], r['controller'], r['source']) == ('nominal', controller,
+                                                                 'offline')
+        assert r['law'].startswith(controller)
+        # the same metrics code on the same full span: exactly equal
+        assert r['metrics'] == metrics_of(run).as_dict()
+    for key, _lab, sense in COLUMNS:
+        vals = {lab: r['metrics'][key] for lab, r in runs.items()}
+        target = min(vals.values()) if sense == 'min' else max(vals.values())
+        assert data['best'][key] == [lab for lab, v in vals.items() if v == target], key
+    md = (out / 'metrics.md').read_text()
+    assert result['table'] in md
+    for lab, r in runs.items():
+        assert f"| {lab} | nominal | {r['controller']} | {r['law']} | offline |" in md
+    # a best cell carries '*': the row of the lower RMS error has it in that column
+    best_rms = data['best']['rms_err_deg'][0]
+    row = next(line for line in result['table'].splitlines() if line.startswith(f'| {best_rms} '))
+    assert row.split('|')[2].strip().endswith('*')
+
+
+def test_figures_are_pngs_with_stable_names(compared):
+    result, out, _ = compared
+    assert set(result['figures']) == set(FIGURES)
+    for name in FIGURES:
+        path = out / f'{name}.png'
+        assert result['figures'][name] == str(path)
+        width, height = _png_size(path)
+        assert width == round(FIG_WIDTH_IN * DPI) and height > 0.3 * width, name
+    # only the backstepping run has adaptive estimates
+    assert result['adaptation_runs'] == ['nominal/backstepping/offline']
+
+
+def test_different_scenarios_compare_over_overlap_with_warning(bags, tmp_path, monkeypatch,
+                                                               capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main([str(bags['adrc']), str(bags['dist'])]) == 0     # default ./compare-<stamp>
+    cap = capsys.readouterr()
+    warnings = [line for line in cap.err.splitlines() if 'warning' in line]
+    assert any('different scenarios (disturbed, nominal)' in w for w in warnings)
+    assert any('different time spans' in w and 'comparing over 0-2 s' in w for w in warnings)
+    assert 'nominal/adrc/offline' in cap.out and 'disturbed/backstepping/offline' in cap.out
+    (out,) = tmp_path.glob('compare-*')
+    assert sorted(p.name for p in out.glob('*.png')) == sorted(f'{n}.png' for n in FIGURES)
+    data = json.loads((out / 'metrics.json').read_text())
+    assert data['span_s'] == [0.0, SHORT_S] and len(data['warnings']) == 2
+    # the longer run's metrics are those of its first 2 s (same code, t_end_s = 2)
+    dist = load_run(bags['dist'] / 'bag')
+    expected = compute_metrics(dist, math.radians(30.0), t_end_s=SHORT_S)
+    got = next(r for r in data['runs'] if r['scenario'] == 'disturbed')['metrics']
+    assert got == expected.as_dict() and got['samples'] == 201
+
+
+def test_equal_labels_are_made_unique(bags):
+    runs, _span, _warnings = load_runs([bags['adrc'], bags['adrc'] / 'bag'])
+    labels = [c.label for c in runs]
+    assert len(set(labels)) == 2 and all(lab.startswith('nominal/adrc/offline') for lab in labels)
+
+
+def _broken(kind, bags, tmp_path):
+    """A broken copy of a good bag, and the text its error must contain."""
+    path = tmp_path / kind
+    if kind == 'missing':
+        return path, 'does not exist'
+    if kind == 'not_a_run_bag':
+        with RunBagWriter(path, {}, topics=(T.CLOCK, T.MEASURED)) as w:
+            w.write(T.CLOCK.name, 0, T.CLOCK_CODEC.encode(0))
+        return path, 'missing topics hsv/true_state'
+    if kind == 'empty_dir':
+        path.mkdir()
+        return path, 'no metadata.yaml'
+    shutil.copytree(bags['adrc'] / 'bag', path)
+    (mcap,) = path.glob('*.mcap')
+    if kind == 'truncated':
+        data = mcap.read_bytes()
+        mcap.write_bytes(data[:len(data) // 2])
+        return path, 'not a readable rosbag2 bag'
+    if kind == 'no_metadata':
+        (path / 'metadata.yaml').unlink()
+        return path, 'no metadata.yaml'
+    if kind == 'garbage':
+        mcap.write_bytes(bytes(range(256)) * 20)
+        return path, 'not a readable rosbag2 bag'
+    raise ValueError(kind)
+
+
+@pytest.mark.parametrize('kind', ['missing', 'not_a_run_bag', 'empty_dir', 'truncated',
+                                  'no_metadata', 'garbage'])
+def test_broken_bag_is_one_line_error_exit_2(kind, bags, tmp_path, capsys):
+    path, needle = _broken(kind, bags, tmp_path)
+    assert main([str(bags['adrc']), str(path), '--out', str(tmp_path / 'out')]) == EXIT_ERROR
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('hsv-compare: error: ') and needle in err[0], err
+    assert cap.out == ''
+
+
+def test_broken_bag_in_a_process_has_no_traceback(bags, tmp_path):
+    path, _ = _broken('truncated', bags, tmp_path)
+    proc = subprocess.run([sys.executable, '-m', 'hsv_bringup.compare', str(path), '--out',
+                           str(tmp_path / 'out')], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == EXIT_ERROR
+    assert 'Traceback' not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

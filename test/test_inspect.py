@@ -1,0 +1,181 @@
+"""hsv-inspect: bag info, the run's scenario, --echo and --csv, and bag errors."""
+from __future__ import annotations
+
+import csv
+import io
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from hsv_msgs_py import topics as T
+from hsv_controller.core import ADRC_FIELDS
+
+from hsv_bringup.bag import iter_messages, load_run
+from hsv_bringup.inspect import EXIT_ERROR, bag_info, format_ns, main
+from hsv_bringup.offline import simulate
+from hsv_bringup.scenario import load_scenario
+
+DURATION_S = 2.0
+SAMPLES = 201
+N_TOPICS = len(T.RECORDED)
+
+
+@pytest.fixture(scope='module')
+def run_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp('inspect')
+    simulate(load_scenario('nominal', [f'duration_s={DURATION_S}']), 'adrc', d / 'bag')
+    return d
+
+
+@pytest.fixture(scope='module')
+def bag(run_dir):
+    return run_dir / 'bag'
+
+
+@pytest.fixture(scope='module')
+def run(bag):
+    return load_run(bag)
+
+
+def _run(argv, capsys):
+    code = main([str(a) for a in argv])
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def test_info_is_what_ros2_bag_info_shows_plus_the_run(bag, run_dir, capsys):
+    info = bag_info(bag)
+    (mcap,) = bag.glob('*.mcap')
+    assert info.files == [(mcap.name, mcap.stat().st_size)]
+    assert info.bag_size == mcap.stat().st_size + (bag / 'metadata.yaml').stat().st_size
+    assert (info.storage_id, info.start_ns, info.duration_ns) == ('mcap', 0, 2 * T.NS_PER_S)
+    assert info.message_count == N_TOPICS * SAMPLES
+    assert {t.name: (t.type_name, t.count) for t in info.topics} == {
+        t.name: (t.type_name, SAMPLES) for t in T.RECORDED}
+
+    code, out, err = _run([run_dir], capsys)     # a run directory works too
+    assert code == 0 and err == ''
+    for text in (f'Files:             {mcap.name} (', 'Storage id:        mcap',
+                 'Duration:          2.000000000 s', 'Start:             0.000000000 s (sim time)',
+                 'End:               2.000000000 s (sim time)',
+                 f'Messages:          {N_TOPICS * SAMPLES}',
+                 'Run (custom_data hsv.run):', '  controller: adrc', '  source: offline',
+                 'Scenario (custom_data hsv.scenario):', '  name: nominal',
+                 '  duration_s: 2.0'):
+        assert text in out, text
+    for t in T.RECORDED:
+        line = next(x for x in out.splitlines() if f'Topic: {t.name} ' in x)
+        assert f'Type: {t.type_name} | Count: {SAMPLES} | Serialization Format: cdr' in line
+
+
+def test_echo_prints_yaml_documents_with_stamps(bag, capsys):
+    code, out, _err = _run([bag, '--echo', 'hsv/measured', '--limit', '2'], capsys)
+    assert code == 0
+    docs = list(yaml.safe_load_all(out))
+    assert len(docs) == 2
+    assert '--- # hsv/measured #1  stamp 0.010000000 s' in out
+    recorded = [m for _t, _n, m in iter_messages(bag, (T.MEASURED.name,))][:2]
+    for doc, msg in zip(docs, recorded):
+        assert doc['header']['stamp'] == {'sec': msg.header.stamp.sec,
+                                          'nanosec': msg.header.stamp.nanosec}
+        assert doc['name'] == ['pitch', 'elevator']
+        # repr floats: the printed values read back exactly
+        assert doc['position'] == msg.position.tolist()
+        assert doc['velocity'] == msg.velocity.tolist()
+    assert '#   pitch     position ' in out
+
+
+def test_echo_of_an_unknown_topic_lists_the_topics(bag, capsys):
+    code, out, err = _run([bag, '--echo', 'hsv/nope'], capsys)
+    assert code == EXIT_ERROR and out == ''
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "topic 'hsv/nope' is not in" in lines[0]
+    assert all(t.name in lines[0] for t in T.RECORDED)
+
+
+def _read_csv(path):
+    rows = list(csv.reader(io.StringIO(path.read_text())))
+    return rows[0], rows[1:]
+
+
+@pytest.mark.parametrize('topic,columns', [
+    ('hsv/measured', ['pitch.position', 'pitch.velocity', 'elevator.position',
+                      'elevator.velocity']),
+    ('hsv/fin_cmd', ['elevator.position']),
+    ('hsv/reference', ['phi_r_rad', 'phi_r_dot_radps', 'phi_r_ddot_radps2']),
+    ('hsv/true_state', list(T.TRUE_STATE_FIELDS)),
+    ('hsv/eso/estimate', list(T.ESTIMATE_FIELDS)),
+    ('hsv/controller/internals', list(ADRC_FIELDS)),
+    ('/clock', ['clock_s']),
+])
+def test_csv_columns(bag, tmp_path, capsys, topic, columns):
+    out = tmp_path / 'x.csv'
+    code, _out, err = _run([bag, '--csv', topic, '--out', out], capsys)
+    assert code == 0 and f'wrote {SAMPLES} rows' in err
+    header, rows = _read_csv(out)
+    assert header == ['time_s', *columns]
+    assert len(rows) == SAMPLES
+    assert [r[0] for r in rows[:2]] == ['0.000000000', '0.010000000']
+    assert rows[-1][0] == format_ns(2 * T.NS_PER_S)
+
+
+def test_csv_values_equal_the_bag(bag, run, tmp_path, capsys):
+    """Values are written with repr: reading them back gives the bag's float64 exactly."""
+    for topic, expected in (
+            ('hsv/measured', {'pitch.position': run.measured['pitch_rad'],
+                              'pitch.velocity': run.measured['pitch_rate_radps'],
+                              'elevator.position': run.measured['fin_applied_rad']}),
+            ('hsv/reference', run.reference),
+            ('hsv/true_state', run.true_state),
+            ('hsv/eso/estimate', run.estimate)):
+        out = tmp_path / 'v.csv'
+        assert _run([bag, '--csv', topic, '--out', out], capsys)[0] == 0
+        header, rows = _read_csv(out)
+        table = np.array([[float(v) for v in r] for r in rows])
+        np.testing.assert_array_equal(table[:, 0], run.t_s)
+        for name, values in expected.items():
+            np.testing.assert_array_equal(table[:, header.index(name)], values, err_msg=name)
+
+
+def test_csv_to_stdout_and_via_the_mcap_path(bag, capsys):
+    (mcap,) = bag.glob('*.mcap')
+    code, out, _err = _run([mcap, '--csv', '/hsv/measured'], capsys)   # leading '/' optional
+    assert code == 0 and out.splitlines()[0].startswith('time_s,pitch.position')
+    assert len(out.splitlines()) == SAMPLES + 1
+
+
+def _broken(kind, bag, tmp_path):
+    path = tmp_path / kind
+    shutil.copytree(bag, path)
+    (mcap,) = path.glob('*.mcap')
+    if kind == 'truncated':
+        data = mcap.read_bytes()
+        mcap.write_bytes(data[:len(data) // 2])
+        return path, 'not a readable rosbag2 bag'
+    if kind == 'no_metadata':
+        (path / 'metadata.yaml').unlink()
+        return path, 'no metadata.yaml'
+    mcap.write_bytes(b'garbage!' * 100)
+    return path, 'not a readable rosbag2 bag'
+
+
+@pytest.mark.parametrize('kind', ['truncated', 'no_metadata', 'garbage'])
+@pytest.mark.parametrize('mode', [[], ['--echo', 'hsv/measured'], ['--csv', 'hsv/measured']])
+def test_broken_bag_is_one_line_error_exit_2(bag, tmp_path, capsys, kind, mode):
+    path, needle = _broken(kind, bag, tmp_path)
+    code, out, err = _run([path, *mode], capsys)
+    lines = err.strip().splitlines()
+    assert code == EXIT_ERROR and out == ''
+    assert len(lines) == 1 and lines[0].startswith('hsv-inspect: error: ') and needle in lines[0]
+
+
+def test_broken_bag_in_a_process_has_no_traceback(bag, tmp_path):
+    path, _ = _broken('truncated', bag, tmp_path)
+    proc = subprocess.run([sys.executable, '-m', 'hsv_bringup.inspect', str(path)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == EXIT_ERROR
+    assert 'Traceback' not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
