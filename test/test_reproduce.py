@@ -1,0 +1,33 @@
+"""scripts/reproduce.sh end to end on shortened runs: report, tables and figures are produced."""
+import json
+import re
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+def test_reproduce_writes_report_and_figures(tmp_path):
+    out, runs = tmp_path / 'docs', tmp_path / 'runs'
+    proc = subprocess.run([sys.executable, '-m', 'hsv_bringup.reproduce', '--duration', '2',
+                           '--out-dir', str(out), '--runs-dir', str(runs)],
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = (out / 'results.md').read_text()
+    for heading in ('## Set 1: nominal', '## Set 2: disturbance and uncertainty',
+                    'paper-literal amplitude', '## Dispersion', '## What the adaptation did',
+                    "## Does the paper's claim hold on this vehicle?"):
+        assert heading in report
+    # every figure the report links exists and is a PNG
+    links = re.findall(r'\]\((figures/[^)]+\.png)\)', report)
+    assert len(links) == 18
+    for rel in links:
+        assert (out / rel).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', rel
+    data = json.loads((out / 'results.json').read_text())
+    assert set(data['sets']) == {'nominal', 'disturbed', 'paper_literal'}
+    assert len(data['dispersion']) == 8
+    # the numbers in the report are the computed ones
+    rms = data['sets']['nominal']['backstepping']['rms_err_deg']
+    assert f'{rms:.4g}' in report
