@@ -6,9 +6,10 @@ import sys
 
 import pytest
 
-pytestmark = pytest.mark.ros
 
 
+
+@pytest.mark.ros
 def test_reproduce_writes_report_and_figures(tmp_path):
     out, runs = tmp_path / 'docs', tmp_path / 'runs'
     proc = subprocess.run([sys.executable, '-m', 'hsv_bringup.reproduce', '--duration', '2',
@@ -31,3 +32,17 @@ def test_reproduce_writes_report_and_figures(tmp_path):
     # the numbers in the report are the computed ones
     rms = data['sets']['nominal']['backstepping']['rms_err_deg']
     assert f'{rms:.4g}' in report
+
+
+def test_readme_results_are_the_committed_reports_numbers():
+    """The README's results table is copied from docs/results.json (made by reproduce.sh)."""
+    from pathlib import Path
+    repo = Path(__file__).resolve().parents[1]
+    data = json.loads((repo / 'docs' / 'results.json').read_text())
+    readme = (repo / 'README.md').read_text()
+    for name in ('nominal', 'disturbed', 'paper_literal'):
+        for c in ('backstepping', 'adrc'):
+            m = data['sets'][name][c]
+            row = (f"| {c} | {m['rms_err_deg']:.4g} | {m['max_err_deg']:.4g} | "
+                   f"{m['iae_deg_s']:.4g} | {m['energy_deg2_s']:.4g} | {m['fhat_err_rms']:.4g} |")
+            assert row in readme, row

@@ -159,17 +159,21 @@ def custom_data_of(path: Path | str) -> dict[str, str]:
 
 def iter_messages(path: Path | str, topics: tuple[str, ...] | None = None
                   ) -> Iterator[tuple[str, int, Any]]:
-    """(topic, bag time ns, deserialized message) in bag order."""
-    reader = open_reader(path)
+    """(topic, bag time ns, deserialized message) in bag order (rosbags' typestore)."""
     ts = typestore()
+    types = {c.topic: c.msgtype for c in _connections(path)}
+    for topic, t_ns, raw in iter_raw(path, topics):
+        try:
+            msg = ts.deserialize_cdr(raw, types[topic])
+        except Exception as exc:
+            raise BagError(f'bag {path}: malformed {topic} message at {t_ns} ns: {exc}') from None
+        yield topic, t_ns, msg
+
+
+def _connections(path: Path | str) -> list[Any]:
+    reader = open_reader(path)
     try:
-        conns = [c for c in reader.connections if topics is None or c.topic in topics]
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            yield conn.topic, t_ns, ts.deserialize_cdr(raw, conn.msgtype)
-    except BagError:
-        raise
-    except Exception as exc:
-        raise BagError(f'bag {path} is truncated or corrupt: {exc}') from None
+        return list(reader.connections)
     finally:
         reader.close()
 

@@ -95,7 +95,9 @@ def _adaptation(run_bag: Path) -> dict[str, float]:
     cfg = (yaml.safe_load(scenario) or {}).get('controller', {}).get('backstepping', {})
     gmax = float(cfg.get('gamma_hat_max', math.inf))
     at_max = np.nonzero(gamma >= gmax * (1 - 1e-12))[0]
+    e2 = run.internals['e2_radps']
     return {'eta_final': float(eta[-1]), 'gamma_final': float(gamma[-1]),
+            'e2_rms_radps': float(np.sqrt(np.mean(e2 ** 2))),
             'gamma_max_bound': gmax,
             't_gamma_at_bound_s': float(t[at_max[0]]) if at_max.size else math.nan,
             'gamma_growth': float(gamma[-1] / gamma[0]), 'eta_growth': float(eta[-1] - eta[0])}
@@ -184,11 +186,12 @@ def build_report(out_dir: Path, sets: dict[str, dict[str, Any]], dispersion: lis
                      f'(+{ad["eta_growth"]:.3g}); γ̂ went from 0.1 to {ad["gamma_final"]:.4g} '
                      f'(×{ad["gamma_growth"]:.3g}) and {bound}.')
     if all(ad['gamma_growth'] < 1.01 and ad['eta_growth'] < 0.01 for ad in adapt.values()):
+        e2 = max(ad['e2_rms_radps'] for ad in adapt.values())
         lines += ['', 'So the adaptation hardly acted: the update laws (26) are driven by c e2², '
-                  'and with e2 of the order of 1e-3 rad/s (the loop tracks closely) η̂ and γ̂ '
-                  'grow by less than 1 % over 150 s. On this vehicle the adaptive backstepping '
-                  'law ran as the fixed-gain law δ ≈ (c2 + c γ̂(0)(χ̇1 − f̂ + η̂(0))) e2 / a4; '
-                  'its projection bounds never came into play.']
+                  f'and with RMS e2 at most {e2:.2g} rad/s (the loop tracks closely) η̂ and γ̂ '
+                  'change by less than 1 % over the run. On this vehicle the adaptive '
+                  'backstepping law ran as the fixed-gain law δ ≈ (c2 + c γ̂(0)(χ̇1 − f̂ + '
+                  'η̂(0))) e2 / a4; its projection bounds never came into play.']
     s_d, s_p = sets['disturbed']['metrics'], sets['paper_literal']['metrics']
     lines += ['', '## Paper-literal (2e3 N m) against scaled (1.5e6 N m) disturbance', '']
     for c in CONTROLLERS:
