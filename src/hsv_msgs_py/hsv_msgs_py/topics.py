@@ -103,9 +103,22 @@ class _CdrTemplate:
 _STAMP = struct.Struct('<iI')
 
 
-def _pack_stamp(buf: bytearray, off: int, t_ns: int) -> None:
-    sec, nsec = divmod(t_ns, NS_PER_S)
-    _STAMP.pack_into(buf, off, sec, nsec)
+class _Layout:
+    """A message template as one ``struct.Struct``: constant runs as ``Ns`` fields, variable
+    runs (the stamp, the doubles) as numbers, so encoding is a single ``pack`` call."""
+
+    def __init__(self, template: bytes, slots: Sequence[tuple[int, str]]) -> None:
+        fmt, consts, pos = ['<'], [], 0
+        for off, code in sorted(slots):
+            fmt.append(f'{off - pos}s')
+            consts.append(template[pos:off])
+            fmt.append(code)
+            pos = off + struct.calcsize('<' + code)
+        fmt.append(f'{len(template) - pos}s')
+        consts.append(template[pos:])
+        self.struct = struct.Struct(''.join(fmt))
+        self.consts = consts
+        assert self.struct.size == len(template)
 
 
 class JointStateCodec:
@@ -116,23 +129,34 @@ class JointStateCodec:
     def __init__(self, names: Sequence[str], n_position: int, n_velocity: int = 0,
                  n_effort: int = 0) -> None:
         tpl = _CdrTemplate()
-        self._stamp_off = tpl.header()
+        stamp_off = tpl.header()
         tpl.strings(list(names))
-        self._pos = (tpl.doubles(n_position), struct.Struct(f'<{n_position}d'))
-        self._vel = (tpl.doubles(n_velocity), struct.Struct(f'<{n_velocity}d'))
-        self._eff = (tpl.doubles(n_effort), struct.Struct(f'<{n_effort}d'))
-        self._template = bytes(tpl.buf)
+        slots = [(stamp_off, 'iI')]
+        for n in (n_position, n_velocity, n_effort):
+            off = tpl.doubles(n)
+            if n:
+                slots.append((off, f'{n}d'))
+        layout = _Layout(bytes(tpl.buf), slots)
+        self._pack = layout.struct.pack
+        self._c = layout.consts          # constant runs between the variable ones
+        self._sizes = (n_position, n_velocity, n_effort)
         self.names = tuple(names)
 
     def encode(self, t_ns: int, position: Sequence[float], velocity: Sequence[float] = (),
                effort: Sequence[float] = ()) -> bytes:
-        buf = bytearray(self._template)
-        _pack_stamp(buf, self._stamp_off, t_ns)
-        for (off, fmt), values in ((self._pos, position), (self._vel, velocity),
-                                   (self._eff, effort)):
-            if fmt.size:
-                fmt.pack_into(buf, off, *values)
-        return bytes(buf)
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        c = self._c
+        if len(c) == 3:                  # position only (named vectors, fin command)
+            return self._pack(c[0], sec, nsec, c[1], *position, c[2])
+        args = [c[0], sec, nsec]
+        i = 1
+        for n, values in zip(self._sizes, (position, velocity, effort)):
+            if n:
+                args.append(c[i])
+                args.extend(values)
+                i += 1
+        args.append(c[i])
+        return self._pack(*args)
 
 
 class PitchTrajectoryCodec:
@@ -142,33 +166,33 @@ class PitchTrajectoryCodec:
 
     def __init__(self, joint: str) -> None:
         tpl = _CdrTemplate()
-        self._stamp_off = tpl.header()
+        stamp_off = tpl.header()
         tpl.strings([joint])
         tpl.u32(1)                                  # one JointTrajectoryPoint
-        self._offs = (tpl.doubles(1), tpl.doubles(1), tpl.doubles(1))  # pos, vel, acc
+        offs = (tpl.doubles(1), tpl.doubles(1), tpl.doubles(1))  # pos, vel, acc
         tpl.doubles(0)                              # effort
         tpl.u32(0)                                  # time_from_start.sec
         tpl.u32(0)                                  # time_from_start.nanosec
-        self._template = bytes(tpl.buf)
+        layout = _Layout(bytes(tpl.buf), [(stamp_off, 'iI')] + [(o, 'd') for o in offs])
+        self._pack = layout.struct.pack
+        self._c = layout.consts
 
     def encode(self, t_ns: int, position: float, velocity: float, acceleration: float) -> bytes:
-        buf = bytearray(self._template)
-        _pack_stamp(buf, self._stamp_off, t_ns)
-        for off, v in zip(self._offs, (position, velocity, acceleration)):
-            struct.pack_into('<d', buf, off, v)
-        return bytes(buf)
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        c = self._c
+        return self._pack(c[0], sec, nsec, c[1], position, c[2], velocity, c[3], acceleration,
+                          c[4])
 
 
 class ClockCodec:
     """rosgraph_msgs/Clock."""
 
     type_name = 'rosgraph_msgs/msg/Clock'
+    _STRUCT = struct.Struct('<4siI')
 
     def encode(self, t_ns: int) -> bytes:
-        buf = bytearray(12)
-        buf[1] = 1
-        _pack_stamp(buf, 4, t_ns)
-        return bytes(buf)
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        return self._STRUCT.pack(b'\x00\x01\x00\x00', sec, nsec)
 
 
 def stamp_of(raw: bytes) -> int:

@@ -1,6 +1,6 @@
 # Paper's first comparison set: nominal vehicle, no disturbance, smooth reentry reference.
 # Units are in the key names (SI, degrees only where a person reads them). Any key not given
-# takes the default documented in its dataclass (see README, "Scenario keys").
+# takes the default documented in its dataclass (see README, "Scenarios").
 name: nominal
 description: nominal mass and inertia, no disturbance moment, smooth reference (T_r = 10 s)
 duration_s: 150.0            # s, the paper's run length
