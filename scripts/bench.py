@@ -60,6 +60,7 @@ def main() -> int:
     print(f'# bench: nominal scenario, {d:g} s simulated, {steps} steps at 100 Hz')
     print('\n## offline runner (one process, same cores as the nodes)')
     print(f'{"controller":<14}{"bag":>5}{"wall s":>9}{"RTF":>8}{"µs/step":>9}')
+    offline('backstepping', 1.0, True)   # warm-up: first imports and table builds
     for c in ('backstepping', 'adrc'):
         for bag in (True, False):
             w = offline(c, d, bag)
