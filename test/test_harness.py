@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 from harness import SHM_DIR, Launcher, WaitTimeout, _fastdds_shm_names, _lock_is_held
-from harness import ros_launch  # noqa: F401 (fixture)
 from hsv_msgs_py import rosenv
 
 pytestmark = pytest.mark.ros

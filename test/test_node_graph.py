@@ -1,6 +1,5 @@
 """The ROS 2 node graph, launch_testing style: processes on a domain of their own, assertions
 while they run, SIGINT → SIGTERM → SIGKILL shutdown, exit codes asserted afterwards."""
-import math
 import os
 import signal
 import subprocess
@@ -11,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import Launcher, ros_launch  # noqa: F401  (fixture)
+from harness import Launcher
 from hsv_bringup.bag import iter_raw, load_run
 from hsv_bringup.offline import simulate
 from hsv_bringup.results import metrics_of

@@ -12,7 +12,6 @@ import pytest
 import yaml
 
 from harness import Launcher
-from harness import ros_launch  # noqa: F401 (fixture)
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import flatten
 

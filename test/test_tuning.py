@@ -1,5 +1,4 @@
 """GA re-tuning of the ADRC gains: model discretisation, cost, determinism, shipped table."""
-import math
 
 import numpy as np
 import pytest

@@ -12,7 +12,6 @@ nodes are stopped (SIGINT → SIGTERM → SIGKILL) and the bag is closed and rea
 """
 from __future__ import annotations
 
-import argparse
 import collections
 import math
 import os
