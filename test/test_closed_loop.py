@@ -109,6 +109,8 @@ def test_cli_prints_metrics_and_law(tmp_path):
     (['--set', 'plant.mass_scale=-1'], 'plant.mass_scale = -1.0 is out of range'),
     (['--set', 'plant.mas_scale=1'], 'unknown key plant.mas_scale'),
     (['--scenario', 'nope'], "unknown scenario 'nope'"),
+    (['--duration', '0.001'], 'duration_s = 0.001 is shorter than one sample'),
+    (['--set', 'sample_rate_hz=3'], 'sample_rate_hz = 3.0 does not give a whole number'),
     (['--controller', 'pid'], "--controller 'pid' is not allowed"),
 ])
 def test_cli_bad_input_one_line_error(tmp_path, args, expected):

@@ -229,3 +229,24 @@ def test_run_script_swaps_controller_and_prints_results(ros_launch, tmp_path):
     assert ros_launch.exit_codes['run'] == 0
     assert 'adrc (eq. 36 standard form, gains paper' in run.output()
     assert (tmp_path / 'run' / 'metrics.json').exists()
+
+
+@pytest.mark.parametrize('module,args,expected', [
+    ('hsv_eso.node', ['-p', 'sample_rate_hz:=3.0'],
+     'eso: error: parameter sample_rate_hz = 3.0 does not give a whole number of nanoseconds'),
+    ('hsv_controller.node', ['-p', 'law:=adrc', '-p', 'adrc.gains:=/nonexistent/gains.yaml'],
+     'controller: error: gain table /nonexistent/gains.yaml: cannot read'),
+    ('hsv_reference.node', ['--params-file', '/nonexistent/params.yaml'],
+     "reference: error: could not start ROS: failed to initialize rcl: Couldn't parse params "
+     "file: '--params-file /nonexistent/params.yaml'"),
+])
+def test_node_start_errors_are_one_line(ros_launch, module, args, expected):
+    node = ros_launch.start_module('node', module, '--ros-args', *args)
+    deadline = time.monotonic() + 20.0
+    while node.returncode is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    ros_launch.shutdown()
+    assert ros_launch.exit_codes['node'] == 2
+    errors = [line for line in node.lines() if ': error: ' in line]
+    assert len(errors) == 1 and errors[0].startswith(expected), node.lines()
+    assert not any('Traceback' in line for line in node.lines())

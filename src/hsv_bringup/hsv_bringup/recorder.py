@@ -36,6 +36,7 @@ class RecorderConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        T.check_timing(self.sample_rate_hz, self.duration_s)
 
 
 # Causal order of the loop within one step, after the plant's measurement of that step.

@@ -594,6 +594,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.eso_params is not None:
+            if Path(args.eso_params).exists():
+                raise ValueError(f'--eso-params {args.eso_params} exists already: choose a new '
+                                 'file (nothing is overwritten)')
             path = eso_params_file(args.bag, args.eso_params)
             print(f'hsv-replay: wrote {path}; start the ESO with: python -m hsv_eso.node '
                   f'--ros-args -r __node:=eso --params-file {path}', file=sys.stderr)

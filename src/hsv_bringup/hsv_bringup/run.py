@@ -165,6 +165,10 @@ def run(scenario: Scenario, controller: str, run_dir: Path, domain_id: int,
         if not quiet:
             print(f'hsv-run: {len(procs)} nodes in ROS domain {domain_id} '
                   f"({', '.join(roles)}); logs in {log_dir}", file=sys.stderr, flush=True)
+        if controller == 'none':
+            print(f'hsv-run: waiting for your controller (role "controller") in ROS domain '
+                  f'{domain_id}: start it with ROS_DOMAIN_ID={domain_id} and '
+                  'scripts/ros_env.sh sourced (see README)', file=sys.stderr, flush=True)
         while True:
             rc = recorder.proc.poll()
             if rc is not None:
@@ -184,7 +188,7 @@ def run(scenario: Scenario, controller: str, run_dir: Path, domain_id: int,
                 if rc == 0:
                     code = 0
                 else:
-                    print(f'hsv-run: error: recorder: {recorder.error_line()}', file=sys.stderr)
+                    print(f'hsv-run: error: {recorder.error_line()}', file=sys.stderr)
                 break
             failed = [p for p in procs[1:] if p.proc.poll() is not None]
             if failed:

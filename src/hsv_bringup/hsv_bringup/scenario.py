@@ -59,11 +59,8 @@ class Scenario:
 
     def __post_init__(self) -> None:
         validate(self)
-        from hsv_msgs_py.topics import sample_time_ns
-        try:
-            sample_time_ns(self.sample_rate_hz)
-        except ValueError as exc:
-            raise ConfigError(str(exc)) from None
+        from hsv_msgs_py.topics import check_timing
+        check_timing(self.sample_rate_hz, self.duration_s)
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(to_mapping(self), sort_keys=False)

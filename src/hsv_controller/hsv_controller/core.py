@@ -37,6 +37,7 @@ class ControllerNodeConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        T.check_timing(self.sample_rate_hz)
 
 
 class ControllerOutput(NamedTuple):

@@ -28,6 +28,7 @@ class EsoNodeConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        T.check_timing(self.sample_rate_hz)
 
 
 class EsoOutput(NamedTuple):

@@ -232,7 +232,12 @@ def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None,
     """
     from rclpy.experimental import EventsExecutor
 
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:   # e.g. RCLError: a --params-file that does not parse
+        print(f'{_node_name(args, name)}: error: could not start ROS: {_first_line(exc)}',
+              file=sys.stderr, flush=True)
+        return EXIT_CONFIG
     node = None
     failure: NodeFailure | None = None
     try:
@@ -248,6 +253,8 @@ def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None,
         pass
     except NodeFailure as exc:
         failure = exc
+    except (C.ConfigError, ValueError) as exc:   # building the node's core from its config
+        failure = NodeFailure(_first_line(exc), EXIT_CONFIG)
     finally:
         # Stopping now: a further Ctrl-C / SIGTERM must not interrupt the error message or
         # closing (a bag being written is only readable once close() has finished).

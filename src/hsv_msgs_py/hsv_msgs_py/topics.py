@@ -54,6 +54,20 @@ def sample_time_ns(sample_rate_hz: float) -> int:
     return period
 
 
+def check_timing(sample_rate_hz: float, duration_s: float | None = None) -> None:
+    """Config check shared by the scenario and every node: the rate divides 1e9 ns and the run
+    holds at least two samples. Raises :class:`hsv_msgs_py.config.ConfigError` (one line)."""
+    from hsv_msgs_py.config import ConfigError
+
+    try:
+        period = sample_time_ns(sample_rate_hz)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    if duration_s is not None and round(duration_s * NS_PER_S / period) < 1:
+        raise ConfigError(f'duration_s = {duration_s!r} is shorter than one sample at '
+                          f'{sample_rate_hz:g} Hz: allowed >= {period / NS_PER_S:g} s')
+
+
 # --------------------------------------------------------------------------------------------
 # CDR templates (little-endian XCDR1, as rmw_fastrtps_cpp writes them)
 

@@ -38,6 +38,7 @@ class PlantNodeConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        T.check_timing(self.sample_rate_hz, self.duration_s)
 
 
 _TRUE_STATE = operator.attrgetter(*T.TRUE_STATE_FIELDS)

@@ -24,6 +24,7 @@ class ReferenceNodeConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        T.check_timing(self.sample_rate_hz, self.duration_s)
 
 
 class ReferenceOutput(NamedTuple):
