@@ -293,3 +293,14 @@ def test_cli_bad_input_gives_one_line_and_exit_2(argv, needle, capsys):
     captured = capsys.readouterr()
     assert len(captured.err.splitlines()) == 1, captured.err
     assert captured.err.startswith('hsv-trim: error:') and needle in captured.err
+
+
+def test_cli_warns_outside_the_fit_box_and_errors_on_one_line(capsys):
+    from hsv_plant.cli import main
+    assert main(['--altitude-m', '33528', '--speed-mps', '9000']) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["hsv-trim: warning: Mach 29.447 outside [12, 17]: outside the winged-cone "
+                   "fits' validity box"]
+    assert main(['--altitude-m', '80000', '--speed-mps', '4590']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('hsv-trim: error: trim: no trim at altitude 80000')

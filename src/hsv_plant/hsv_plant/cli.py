@@ -114,18 +114,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``hsv-trim``; returns the exit code (0 ok, 2 bad input)."""
     try:
         args = _parser().parse_args(argv)
+        if args.schedule and not (math.isfinite(args.transition_s) and args.transition_s > 0):
+            raise ValueError(f'--transition-s {args.transition_s!r} must be positive')
         from hsv_plant.linearize import linear_coefficients
         from hsv_plant.trim import trim
+        from hsv_plant.vehicle import validity_violations
         tp = trim(args.altitude_m, args.speed_mps, math.radians(args.flight_path_deg),
                   earth=args.earth)
         coeffs = linear_coefficients(tp.altitude_m, tp.speed_mps, tp.flight_path_rad,
                                      tp.alpha_rad, 0.0, earth=args.earth)
         _print_trim(tp, coeffs, sys.stdout)
+        for v in validity_violations(tp.alpha_rad, tp.mach, tp.altitude_m):
+            print(f'{_PROG}: warning: {v}: outside the winged-cone fits\' validity box',
+                  file=sys.stderr)
         if args.schedule:
             from hsv_plant.schedule import DesignConfig, DesignSchedule
             from hsv_plant.simulator import InitialCondition
-            if not (math.isfinite(args.transition_s) and args.transition_s > 0):
-                raise ValueError(f'--transition-s {args.transition_s!r} must be positive')
             initial = InitialCondition(altitude_m=tp.altitude_m, speed_mps=tp.speed_mps,
                                        flight_path_deg=args.flight_path_deg)
             schedule = DesignSchedule(DesignConfig(), initial,
@@ -133,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                       earth=args.earth, duration_s=args.duration_s)
             _print_schedule(schedule, args.transition_s, sys.stdout)
     except (_UsageError, ValueError) as exc:
-        print(f'{_PROG}: error: {exc}', file=sys.stderr)
+        print(f'{_PROG}: error: ' + ' '.join(str(exc).split()), file=sys.stderr)  # one line
         return 2
     return 0
 
