@@ -1,5 +1,6 @@
 """Run bags: the fast MCAP append writes what rosbags writes; broken bags give clear errors."""
 import pytest
+from broken_bags import broken_copy
 
 from hsv_bringup.bag import BagError, RunBagWriter, iter_raw, load_run
 from hsv_bringup.offline import simulate
@@ -45,11 +46,7 @@ def run_bag(tmp_path_factory):
 
 
 def test_truncated_bag_gives_one_line_error(run_bag, tmp_path):
-    import shutil
-    broken = tmp_path / 'broken'
-    shutil.copytree(run_bag, broken)
-    mcap = next(broken.glob('*.mcap'))
-    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    broken, _ = broken_copy('truncated', run_bag, tmp_path / 'broken')
     with pytest.raises(BagError) as err:
         load_run(broken)
     assert '\n' not in str(err.value) and str(broken) in str(err.value)

@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import struct
 import subprocess
 import sys
 
 import pytest
+from broken_bags import broken_copy
 
 from hsv_msgs_py import topics as T
 
@@ -134,19 +134,7 @@ def _broken(kind, bags, tmp_path):
     if kind == 'empty_dir':
         path.mkdir()
         return path, 'no metadata.yaml'
-    shutil.copytree(bags['adrc'] / 'bag', path)
-    (mcap,) = path.glob('*.mcap')
-    if kind == 'truncated':
-        data = mcap.read_bytes()
-        mcap.write_bytes(data[:len(data) // 2])
-        return path, 'not a readable rosbag2 bag'
-    if kind == 'no_metadata':
-        (path / 'metadata.yaml').unlink()
-        return path, 'no metadata.yaml'
-    if kind == 'garbage':
-        mcap.write_bytes(bytes(range(256)) * 20)
-        return path, 'not a readable rosbag2 bag'
-    raise ValueError(kind)
+    return broken_copy(kind, bags['adrc'] / 'bag', path)
 
 
 @pytest.mark.parametrize('kind', ['missing', 'not_a_run_bag', 'empty_dir', 'truncated',

@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import csv
 import io
-import shutil
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from broken_bags import broken_copy
 import yaml
 
 from hsv_msgs_py import topics as T
@@ -149,18 +149,7 @@ def test_csv_to_stdout_and_via_the_mcap_path(bag, capsys):
 
 
 def _broken(kind, bag, tmp_path):
-    path = tmp_path / kind
-    shutil.copytree(bag, path)
-    (mcap,) = path.glob('*.mcap')
-    if kind == 'truncated':
-        data = mcap.read_bytes()
-        mcap.write_bytes(data[:len(data) // 2])
-        return path, 'not a readable rosbag2 bag'
-    if kind == 'no_metadata':
-        (path / 'metadata.yaml').unlink()
-        return path, 'no metadata.yaml'
-    mcap.write_bytes(b'garbage!' * 100)
-    return path, 'not a readable rosbag2 bag'
+    return broken_copy(kind, bag, tmp_path / kind)
 
 
 @pytest.mark.parametrize('kind', ['truncated', 'no_metadata', 'garbage'])

@@ -212,10 +212,8 @@ def _named(rows: list[tuple[int, list[str], tuple[float, ...]]], index: dict[int
 
 def load_run(path: Path | str) -> RunData:
     """Read a run bag into arrays; a bag missing run topics gets an error naming them."""
-    reader = open_reader(path)
     custom = custom_data_of(path)
-    present = {c.topic for c in reader.connections}
-    reader.close()
+    present = {c.topic for c in _connections(path)}
     required = [t.name for t in (T.MEASURED, T.TRUE_STATE, T.REFERENCE, T.ESTIMATE, T.FIN_CMD)]
     missing = [t for t in required if t not in present]
     if missing:
