@@ -97,8 +97,21 @@ def run_echo(executor_kind: str, raw: bool) -> int:
     return 0
 
 
-def run_ping(executor_kind: str, n: int, warmup: int) -> int:
-    """Time ``warmup + n`` round trips; print the last ``n`` (µs) as one JSON line."""
+def _process_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of process ``pid``, all threads (Linux /proc), else None."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def run_ping(executor_kind: str, n: int, warmup: int, echo_pid: int | None = None) -> int:
+    """Time ``warmup + n`` round trips; print the last ``n`` (µs) as one JSON line.
+
+    Also the CPU time both processes spent over the ``n`` timed round trips (every thread:
+    executor, middleware receive and event threads), so a caller can tell what one delivery
+    costs the machine, not only how long it takes."""
     import rclpy
     from rclpy.task import Future
     from std_msgs.msg import Header
@@ -123,9 +136,14 @@ def run_ping(executor_kind: str, n: int, warmup: int) -> int:
         resends += 1
         send(0)
 
+    cpu_at_warmup: list[float | None] = []
+
     def on_pong(reply: Header) -> None:
         received_ns = time.perf_counter_ns()
         seq = len(rtts_ns)
+        if seq == warmup:
+            cpu_at_warmup[:] = [time.process_time(),
+                                _process_cpu_s(echo_pid) if echo_pid else None]
         if reply.stamp.sec < seq:  # a late copy of a handshake resend
             return
         if reply.stamp.sec > seq:
@@ -157,6 +175,7 @@ def run_ping(executor_kind: str, n: int, warmup: int) -> int:
     send(0)
     # One wall-clock budget for the whole run turns a lost reply into an error, not a hang.
     executor.spin_until_future_complete(done, timeout_sec=REPLY_TIMEOUT_S + 1e-3 * (warmup + n))
+    cpu_end = [time.process_time(), _process_cpu_s(echo_pid) if echo_pid else None]
     executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
@@ -164,7 +183,10 @@ def run_ping(executor_kind: str, n: int, warmup: int) -> int:
         print(f'timed out after {len(rtts_ns)} of {warmup + n} round trips', file=sys.stderr)
         return 1
     done.result()  # raises on a mismatched reply
-    result = {'rtts_us': [t / 1e3 for t in rtts_ns[warmup:]], 'handshake_resends': resends}
+    cpu_us = [None if a is None or b is None else 1e6 * (b - a) / n
+              for a, b in zip(cpu_at_warmup or [None, None], cpu_end)]
+    result = {'rtts_us': [t / 1e3 for t in rtts_ns[warmup:]], 'handshake_resends': resends,
+              'cpu_ping_us': cpu_us[0], 'cpu_echo_us': cpu_us[1]}
     print(RESULT_PREFIX + json.dumps(result), flush=True)
     return 0
 
@@ -187,7 +209,8 @@ def measure_rtt_us(n: int = 2000, executor: str = 'events', *, warmup: int = 200
     """Measure ``n`` round trips after ``warmup``; return statistics in microseconds.
 
     Keys: executor, raw, n, handshake_resends (first pings repeated before one was answered),
-    median_us, p90_us, mean_us, min_us, max_us.
+    median_us, p90_us, mean_us, min_us, max_us, and cpu_ping_us / cpu_echo_us (CPU time of
+    each process per round trip, all threads; None without /proc).
     Raises RuntimeError (with the processes' output) if the run fails.
     """
     if executor not in EXECUTORS:
@@ -200,8 +223,8 @@ def measure_rtt_us(n: int = 2000, executor: str = 'events', *, warmup: int = 200
     echo = subprocess.Popen([*role, '--role', 'echo', *(['--raw'] if raw else [])], **popen_kw)
     ping = None
     try:
-        ping = subprocess.Popen([*role, '--role', 'ping', '-n', str(n), '--warmup', str(warmup)],
-                                **popen_kw)
+        ping = subprocess.Popen([*role, '--role', 'ping', '-n', str(n), '--warmup', str(warmup),
+                                 '--echo-pid', str(echo.pid)], **popen_kw)
         try:
             out, err = ping.communicate(timeout=MATCH_TIMEOUT_S + REPLY_TIMEOUT_S + 1e-2 * n)
         except subprocess.TimeoutExpired:
@@ -229,6 +252,10 @@ def measure_rtt_us(n: int = 2000, executor: str = 'events', *, warmup: int = 200
         'mean_us': statistics.fmean(rtts_us),
         'min_us': min(rtts_us),
         'max_us': max(rtts_us),
+        # CPU per timed round trip of each process (None where /proc is not available); a
+        # round trip is two deliveries, each costing one send and one receive.
+        'cpu_ping_us': result['cpu_ping_us'],
+        'cpu_echo_us': result['cpu_echo_us'],
     }
 
 
@@ -239,11 +266,12 @@ def main() -> int:
     parser.add_argument('--executor', choices=EXECUTORS, help=argparse.SUPPRESS)
     parser.add_argument('--role', choices=('ping', 'echo'), help=argparse.SUPPRESS)
     parser.add_argument('--raw', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--echo-pid', type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.role == 'echo':
         return run_echo(args.executor, args.raw)
     if args.role == 'ping':
-        return run_ping(args.executor, args.n, args.warmup)
+        return run_ping(args.executor, args.n, args.warmup, args.echo_pid)
 
     print(f'{"executor":<10}{"echo":<6}{"n":>6}{"median_us":>11}{"p90_us":>9}'
           f'{"mean_us":>9}{"min_us":>8}{"max_us":>9}{"resends":>9}')

@@ -32,6 +32,30 @@ def test_fast_append_is_byte_identical_to_rosbags_writer(tmp_path):
     assert list(iter_raw(fast)) == msgs
 
 
+@pytest.mark.parametrize('fast', [True, False])
+def test_write_sample_writes_what_single_writes_write(tmp_path, fast):
+    """The offline runner's one-call-per-sample path: same bytes as rosbags' writer, chunks
+    closing at the same message (3 topics per stamp, > 1 MiB)."""
+    topics = (T.CLOCK.name, T.TRUE_STATE.name, T.FIN_CMD.name)
+    batched, single = tmp_path / 'batched' / 'bag', tmp_path / 'single' / 'bag'
+    with RunBagWriter(batched, {'k': 'v'}, fast_append=fast) as a, \
+            RunBagWriter(single, {'k': 'v'}, fast_append=False) as b:
+        for k in range(12_000):
+            t_ns = k * 10_000_000
+            items = [(T.CLOCK.name, T.CLOCK_CODEC.encode(t_ns)),
+                     (T.TRUE_STATE.name, T.TRUE_STATE_CODEC.encode(
+                         t_ns, [k * 0.25] * len(T.TRUE_STATE_FIELDS))),
+                     (T.FIN_CMD.name, T.FIN_CMD_CODEC.encode(t_ns, [k * 1e-3]))]
+            a.write_sample(t_ns, items)
+            for topic, raw in items:
+                b.write(topic, t_ns, raw)
+    assert a.count == b.count == 36_000
+    assert (batched / 'bag.mcap').stat().st_size > 2 ** 21
+    assert (batched / 'bag.mcap').read_bytes() == (single / 'bag.mcap').read_bytes()
+    assert (batched / 'metadata.yaml').read_text() == (single / 'metadata.yaml').read_text()
+    assert {topic for topic, _, _ in iter_raw(batched)} == set(topics)
+
+
 def test_writer_refuses_an_existing_path(tmp_path):
     (tmp_path / 'bag').mkdir()
     with pytest.raises(BagError, match='exists already'):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import struct
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -65,11 +65,61 @@ class RunBagWriter:
         fast = (type(storage).__name__ == 'McapWriter' and hasattr(storage, 'chunk')
                 and hasattr(self._writer, 'min_timestamp') and fast_append)
         self.write = self._append if fast else self._write   # type: ignore[method-assign]
+        self.write_sample = (self._append_sample if fast     # type: ignore[method-assign]
+                             else self._write_sample)
         self._storage = storage
+        self._cids = {name: conn.id for name, conn in self._conns.items()}
 
     def _write(self, topic: str, t_ns: int, raw: bytes) -> None:
         self._writer.write(self._conns[topic], t_ns, raw)
         self.count += 1
+
+    def _write_sample(self, t_ns: int, items: Sequence[tuple[str, bytes]]) -> None:
+        for topic, raw in items:
+            self._write(topic, t_ns, raw)
+
+    def _append_sample(self, t_ns: int, items: Sequence[tuple[str, bytes]]) -> None:
+        """``write(topic, t_ns, raw)`` for each item, in order, with one buffer write.
+
+        The same bytes as the single writes (chunks still close at the same message), in about
+        a third of the time: the time bounds are updated once and the records are joined.
+        """
+        st = self._storage
+        w = self._writer
+        if t_ns < st.message_start_time:
+            st.message_start_time = t_ns
+        if t_ns > st.message_end_time:
+            st.message_end_time = t_ns
+        if t_ns < w.min_timestamp:
+            w.min_timestamp = t_ns
+        if t_ns > w.max_timestamp:
+            w.max_timestamp = t_ns
+        stats, counts, cids, pack = st.channel_stats, w.counts, self._cids, _MCAP_MESSAGE.pack
+        chunk = None
+        for topic, raw in items:
+            if chunk is None:               # first item, or the previous one closed the chunk
+                chunk = st.chunk
+                if t_ns < chunk.message_start_time:
+                    chunk.message_start_time = t_ns
+                if t_ns > chunk.message_end_time:
+                    chunk.message_end_time = t_ns
+                bio, msgs = chunk.bio, chunk.msgs
+                offset = bio.tell()
+                parts: list[bytes] = []
+            cid = cids[topic]
+            stats[cid] += 1
+            counts[cid] += 1
+            msgs[cid].append((t_ns, offset))
+            parts.append(pack(0x05, _MCAP_MESSAGE_FIXED + len(raw), cid, 0, t_ns, t_ns))
+            parts.append(raw)
+            offset += _MCAP_MESSAGE.size + len(raw)
+            if offset > _MCAP_CHUNK_BYTES:
+                bio.write(b''.join(parts))
+                st.close_chunk()
+                chunk = None
+        if chunk is not None:
+            bio.write(b''.join(parts))
+        self.count += len(items)
 
     def _append(self, topic: str, t_ns: int, raw: bytes) -> None:
         cid = self._conns[topic].id

@@ -33,7 +33,7 @@ from hsv_bringup.scenario import Scenario, load_scenario, node_configs, run_info
 class _NoBag:
     """Stands in for the bag when only the loop's speed is of interest (benchmarks)."""
 
-    def write(self, topic: str, t_ns: int, raw: bytes) -> None:
+    def write_sample(self, t_ns: int, items: object) -> None:
         pass
 
     def __enter__(self) -> '_NoBag':
@@ -65,25 +65,22 @@ def simulate(scenario: Scenario, controller: str, bag_path: Path | str | None,
                                                   T.FIN_CMD.name, T.INTERNALS.name)
     every = max(1, plant.final_step // 20)
     with RunBagWriter(bag_path, custom) if bag_path is not None else _NoBag() as bag:
-        write = bag.write
+        write_sample = bag.write_sample
         while True:
             p = plant.outputs()
             t_ns, s = p.t_ns, p.sample
-            write(clock, t_ns, p.clock_raw)
-            write(true_state, t_ns, p.true_state_raw)
-            write(measured, t_ns, p.measured_raw)
             r = reference.on_sample(t_ns)
-            write(ref_topic, t_ns, r.raw)
             e = eso.on_sample(t_ns, s.pitch_measured_rad, s.pitch_rate_measured_radps,
                               s.fin_applied_rad, s.speed_mps if live else 0.0,
                               s.altitude_m if live else 0.0)
-            write(est_topic, t_ns, e.raw)
             c = ctrl.on_sample(t_ns, r.sample.phi_rad, r.sample.phi_dot_radps,
                                r.sample.phi_ddot_radps2, s.pitch_measured_rad,
                                s.pitch_rate_measured_radps, e.x1_hat_rad, e.x2_hat_radps,
                                e.f_hat_radps2, e.b0_radps2)
-            write(fin_topic, t_ns, c.fin_cmd_raw)
-            write(int_topic, t_ns, c.internals_raw)
+            write_sample(t_ns, ((clock, p.clock_raw), (true_state, p.true_state_raw),
+                                (measured, p.measured_raw), (ref_topic, r.raw),
+                                (est_topic, e.raw), (fin_topic, c.fin_cmd_raw),
+                                (int_topic, c.internals_raw)))
             if progress is not None and p.k % every == 0:
                 progress(s.t_s)
             if plant.done:
