@@ -39,11 +39,11 @@ _MCAP_CHUNK_BYTES = 2 ** 20     # rosbags' McapWriter closes a chunk past this s
 class RunBagWriter:
     """Write a run bag; always closed (readable) on exit of the ``with`` block.
 
-    ``write`` appends to rosbags' MCAP chunk directly, doing exactly what rosbags 0.11's
-    ``Writer.write`` + ``McapWriter.write`` do (a test checks the files are byte-identical) in one
-    ``struct.pack`` instead of a dozen small writes: 2 µs instead of ~25 µs a message, which is
-    most of the recorder's and the offline runner's time. Any other storage or version goes
-    through the public ``Writer.write``.
+    ``write`` and ``write_sample`` (all messages of one stamp) append to rosbags' MCAP chunk
+    directly, doing exactly what rosbags 0.11's ``Writer.write`` + ``McapWriter.write`` do (tests
+    check the files are byte-identical) with one ``struct.pack`` a message instead of a dozen
+    small writes: about 5 µs a message alone, 3 µs within a sample, instead of ~25 µs. Any other
+    storage or version goes through the public ``Writer.write``.
     """
 
     def __init__(self, path: Path | str, custom_data: Mapping[str, str],
@@ -122,31 +122,7 @@ class RunBagWriter:
         self.count += len(items)
 
     def _append(self, topic: str, t_ns: int, raw: bytes) -> None:
-        cid = self._conns[topic].id
-        st = self._storage
-        if t_ns < st.message_start_time:
-            st.message_start_time = t_ns
-        if t_ns > st.message_end_time:
-            st.message_end_time = t_ns
-        st.channel_stats[cid] += 1
-        chunk = st.chunk
-        if t_ns < chunk.message_start_time:
-            chunk.message_start_time = t_ns
-        if t_ns > chunk.message_end_time:
-            chunk.message_end_time = t_ns
-        bio = chunk.bio
-        chunk.msgs[cid].append((t_ns, bio.tell()))
-        bio.write(_MCAP_MESSAGE.pack(0x05, _MCAP_MESSAGE_FIXED + len(raw), cid, 0, t_ns, t_ns))
-        bio.write(raw)
-        if bio.tell() > _MCAP_CHUNK_BYTES:
-            st.close_chunk()
-        w = self._writer
-        w.counts[cid] += 1
-        if t_ns < w.min_timestamp:
-            w.min_timestamp = t_ns
-        if t_ns > w.max_timestamp:
-            w.max_timestamp = t_ns
-        self.count += 1
+        self._append_sample(t_ns, ((topic, raw),))
 
     def close(self) -> None:
         if self._writer is not None:
