@@ -246,7 +246,15 @@ def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None,
         executor = EventsExecutor()
         executor.add_node(node)
         while rclpy.ok() and node.failure is None and not node.finished:
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except RuntimeError:
+                # A SIGINT shuts the context down under the executor; an event it was
+                # dispatching then fails in pybind11 ("Unable to convert call argument").
+                # That is the external shutdown, not a failure; anything else is raised.
+                if rclpy.ok():
+                    raise
+                break
             node.poll()
         failure = node.failure
     except (KeyboardInterrupt, ExternalShutdownException):
