@@ -1,9 +1,5 @@
 #!/usr/bin/env bash
-# Speed benchmark (prints numbers, asserts nothing): offline runner, node graph, middleware
-# floor. Usage: scripts/bench.sh [--duration S]
-set -euo pipefail
-repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-"$repo/scripts/bootstrap.sh"
-# shellcheck source=scripts/ros_env.sh
-source "$repo/scripts/ros_env.sh"
-exec "$repo/.venv/bin/python" "$repo/scripts/bench.py" "$@"
+# Speed benchmark (prints numbers, asserts nothing): compiled loop, offline runner, batch engine,
+# campaign, node graph and the middleware bounds. Usage: scripts/bench.sh [--quick]
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+exec "$HSV_VENV_PYTHON" "$HSV_REPO/scripts/bench.py" "$@"

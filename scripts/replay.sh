@@ -1,11 +1,5 @@
 #!/usr/bin/env bash
-# Replay a run bag on its topics with /clock from the bag (rate, loop, topic selection, remaps, ...).
-# Usage: scripts/replay.sh BAG [--rate R] [--loop] [--topics T ...|--exclude T ...] [--start-offset S]
-#        [--remap OLD:=NEW] [--wait-for-subscribers N] [--wait-for TOPIC:=N] [--domain-id D]  (--help for all)
-# Bootstraps .venv from pinned versions on first use; DDS stays on loopback (ros_env.sh).
-set -euo pipefail
-repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-"$repo/scripts/bootstrap.sh"
-# shellcheck source=scripts/ros_env.sh
-source "$repo/scripts/ros_env.sh"
-exec "$repo/.venv/bin/python" -m hsv_bringup.replay "$@"
+# Replay a run bag on its topics with /clock from the bag, as ros2 bag play --clock does.
+# Usage: scripts/replay.sh BAG [--rate R] [--loop [N]] [--topics T ...|--exclude T ...] (--help for all)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+exec "$HSV_VENV_PYTHON" -m hsv_bag.replay "$@"

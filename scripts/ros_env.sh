@@ -6,7 +6,7 @@
 # Sets the same variables as hsv_msgs_py.rosenv.ros_environment():
 #   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST   no multicast, discovery peer 127.0.0.1
 #   RMW_IMPLEMENTATION=rmw_fastrtps_cpp
-#   FASTRTPS_DEFAULT_PROFILES_FILE            <repo>/config/fastdds_localhost.xml
+#   FASTRTPS_DEFAULT_PROFILES_FILE            <repo>/src/hsv_msgs_py/hsv_msgs_py/config/fastdds_localhost.xml
 #   FASTDDS_DEFAULT_PROFILES_FILE             (same; Fast DDS 3.x name)
 #                                             $HSV_FASTDDS_PROFILE overrides the path
 #   RCUTILS_COLORIZED_OUTPUT=0, PYTHONUNBUFFERED=1
@@ -27,7 +27,7 @@ if [[ "${BASH_SOURCE[0]}" == "$0" ]]; then
 fi
 
 _hsv_repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-_hsv_profile="${HSV_FASTDDS_PROFILE:-${_hsv_repo_root}/config/fastdds_localhost.xml}"
+_hsv_profile="${HSV_FASTDDS_PROFILE:-${_hsv_repo_root}/src/hsv_msgs_py/hsv_msgs_py/config/fastdds_localhost.xml}"
 if [[ ! -f "${_hsv_profile}" ]]; then
     echo "ros_env.sh: Fast DDS profile not found: ${_hsv_profile}" >&2
 fi

@@ -3,9 +3,5 @@
 # Usage: scripts/run.sh [--controller backstepping|adrc|none] [--scenario NAME|FILE]
 #        [--set key=value ...] [--duration S] [--out DIR]   (--help for all options)
 # Bootstraps .venv from pinned versions on first use; DDS stays on loopback (ros_env.sh).
-set -euo pipefail
-repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-"$repo/scripts/bootstrap.sh"
-# shellcheck source=scripts/ros_env.sh
-source "$repo/scripts/ros_env.sh"
-exec "$repo/.venv/bin/python" -m hsv_bringup.run "$@"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+exec "$HSV_VENV_PYTHON" -m hsv_bringup.run "$@"

@@ -1,4 +1,5 @@
-"""launch_testing habits for plain pytest (launch_testing is not available here).
+"""launch_testing habits for plain pytest (launch_testing is not available here), on the
+product's own process supervisor (:mod:`hsv_msgs_py.supervisor`).
 
 Processes start in their own session on a ROS domain of their own, the test waits for
 readiness with deadlines, asserts while they live (output lines, topics seen from the test
@@ -37,28 +38,21 @@ Pitfalls handled here:
 """
 from __future__ import annotations
 
-import dataclasses
-import fcntl
 import os
-import re
-import signal
-import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping
 
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 TEST_DIR = REPO_ROOT / 'test'
 
-try:
-    from hsv_msgs_py import rosenv
-except ImportError:  # source tree, package not installed
-    sys.path.insert(0, str(REPO_ROOT / 'src' / 'hsv_msgs_py'))
-    from hsv_msgs_py import rosenv
+from hsv_msgs_py import rosenv  # noqa: E402
+from hsv_msgs_py.supervisor import (ManagedProcess, OutputLine, Supervisor,  # noqa: E402,F401
+                                    WaitTimeout, remove_dead_fastdds_shm)
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -68,167 +62,16 @@ __all__ = ['WaitTimeout', 'OutputLine', 'ManagedProcess', 'TopicRecorder', 'RosP
            'Launcher', 'ros_launch', 'source_pythonpath', 'remove_dead_fastdds_shm']
 
 # Default deadline of every wait: node start (~0.5 s of imports) plus discovery (<= 0.7 s with
-# config/fastdds_localhost.xml), with room for a loaded CI machine.
+# the loopback Fast DDS profile), with room for a loaded CI machine.
 DEFAULT_TIMEOUT_S = 10.0
-# Shutdown phases, as in launch: time allowed after SIGINT, then after SIGTERM, then SIGKILL.
-SIGINT_TIMEOUT_S = 5.0
-SIGTERM_TIMEOUT_S = 3.0
-SIGKILL_TIMEOUT_S = 2.0
-POLL_PERIOD_S = 0.02  # process liveness polling during shutdown
+POLL_PERIOD_S = 0.02  # graph polling of the probe
 SPIN_PERIOD_S = 0.1  # probe executor wake-up, bounds how long stopping the probe takes
-TAIL_LINES = 20  # output lines quoted in failure messages
-
-SHM_DIR = Path('/dev/shm')
-
-
-class WaitTimeout(AssertionError):
-    """A bounded wait failed; the message says what was seen instead."""
-
-
-@dataclasses.dataclass(frozen=True)
-class OutputLine:
-    stream: str  # 'stdout' or 'stderr'
-    text: str  # without the line ending
 
 
 def source_pythonpath() -> list[str]:
     """``test/`` and every Python package directory under ``src/`` (those with a setup.py)."""
     packages = sorted(str(setup.parent) for setup in (REPO_ROOT / 'src').glob('*/setup.py'))
     return [str(TEST_DIR), *packages]
-
-
-def _group_members(pgid: int) -> list[int]:
-    """Pids of the live (non-zombie) processes in process group ``pgid`` (Linux /proc)."""
-    members = []
-    for entry in os.scandir('/proc'):
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = Path(entry.path, 'stat').read_text()
-        except OSError:  # exited meanwhile
-            continue
-        state, _ppid, pgrp = stat[stat.rindex(')') + 2:].split()[:3]  # comm may hold spaces
-        if int(pgrp) == pgid and state not in ('Z', 'X'):
-            members.append(int(entry.name))
-    return members
-
-
-class ManagedProcess:
-    """A child process in its own session, its output captured line by line."""
-
-    def __init__(self, name: str, argv: Sequence[str], env: Mapping[str, str], cwd: Path) -> None:
-        self.name = name
-        self.argv = tuple(argv)
-        self.stopped_by: str | None = None  # last signal sent by shutdown(); None if not sent
-        self._lines: list[OutputLine] = []
-        self._open_streams = 2
-        self._changed = threading.Condition()
-        # start_new_session: pid == pgid, so signals reach the children too, and a Ctrl-C
-        # in the terminal reaches only pytest, which then shuts the processes down in order.
-        self.popen = subprocess.Popen(
-            self.argv, env=dict(env), cwd=cwd, stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
-        self._readers = [
-            threading.Thread(target=self._read, args=(stream, pipe), daemon=True,
-                             name=f'{name}-{stream}')
-            for stream, pipe in (('stdout', self.popen.stdout), ('stderr', self.popen.stderr))]
-        for reader in self._readers:
-            reader.start()
-
-    @property
-    def pid(self) -> int:
-        return self.popen.pid
-
-    @property
-    def returncode(self) -> int | None:
-        """Exit code (negative: killed by that signal), or None while running."""
-        return self.popen.poll()
-
-    def _read(self, stream: str, pipe: Any) -> None:
-        with pipe:
-            for raw in iter(pipe.readline, b''):
-                line = OutputLine(stream, raw.decode('utf-8', 'replace').rstrip('\r\n'))
-                with self._changed:
-                    self._lines.append(line)
-                    self._changed.notify_all()
-        with self._changed:
-            self._open_streams -= 1
-            self._changed.notify_all()
-
-    def lines(self, stream: str | None = None) -> list[str]:
-        """Output lines so far, of one stream or (default) both in arrival order."""
-        with self._changed:
-            return [line.text for line in self._lines if stream in (None, line.stream)]
-
-    def output(self, stream: str | None = None) -> str:
-        return '\n'.join(self.lines(stream))
-
-    def tail(self, n: int = TAIL_LINES) -> str:
-        """The last ``n`` lines, tagged with their stream, for failure messages."""
-        with self._changed:
-            last = self._lines[-n:]
-        if not last:
-            return '    (no output)'
-        return '\n'.join(f'    [{line.stream}] {line.text}' for line in last)
-
-    def describe(self) -> str:
-        code = self.returncode
-        if code is None:
-            return f'{self.name} (pid {self.pid}) is running'
-        how = f' after {self.stopped_by}' if self.stopped_by else ''
-        return f'{self.name} (pid {self.pid}) exited with code {code}{how}'
-
-    def wait_for_output(self, pattern: str | re.Pattern[str], timeout_s: float = DEFAULT_TIMEOUT_S,
-                        stream: str | None = None) -> re.Match[str]:
-        """Return the first match of ``pattern`` in an output line, waiting up to ``timeout_s``.
-
-        Searches everything printed since the start. Fails early if the process closes its
-        output (i.e. exits) without printing a matching line.
-        """
-        regex = re.compile(pattern)
-        deadline = time.monotonic() + timeout_s
-        checked = 0
-        with self._changed:
-            while True:
-                for line in self._lines[checked:]:
-                    match = regex.search(line.text) if stream in (None, line.stream) else None
-                    if match:
-                        return match
-                checked = len(self._lines)
-                remaining = deadline - time.monotonic()
-                if self._open_streams == 0 or remaining <= 0:
-                    break
-                self._changed.wait(remaining)
-        if self._open_streams == 0:
-            try:  # the output closes just before the exit code is available
-                self.popen.wait(timeout=1.0)
-            except subprocess.TimeoutExpired:
-                pass
-            why = 'its output closed before a match'
-        else:
-            why = f'no match within {timeout_s:g} s'
-        raise WaitTimeout(f'{self.name}: waiting for output {regex.pattern!r}: {why}; '
-                          f'{self.describe()}; last lines:\n{self.tail()}')
-
-    def group_alive(self) -> bool:
-        """True while the process or any other member of its process group is alive."""
-        return self.popen.poll() is None or bool(_group_members(self.pid))
-
-    def signal_group(self, sig: signal.Signals) -> None:
-        self.stopped_by = sig.name
-        try:
-            os.killpg(self.pid, sig)
-        except ProcessLookupError:  # the whole group is gone already
-            pass
-
-    def _finish(self) -> None:
-        """Reap the process and let the readers drain the pipes (after the group is gone)."""
-        try:
-            self.popen.wait(timeout=SIGKILL_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            pass
-        for reader in self._readers:
-            reader.join(timeout=1.0)
 
 
 class TopicRecorder:
@@ -378,108 +221,30 @@ def _prepare_test_process_environment(domain_id: int) -> None:
         os.environ[name] = wanted[name]  # passed to rclpy.init, not taken from the environment
 
 
-def _fastdds_shm_names() -> set[str]:
-    try:
-        return {name for name in os.listdir(SHM_DIR)
-                if name.startswith(('fastrtps_', 'sem.fastrtps_'))}
-    except FileNotFoundError:
-        return set()
+def _prepare_test_process_environment(domain_id: int) -> None:
+    """Give this (test) process the ROS environment, before its first participant exists."""
+    wanted = rosenv.ros_environment(domain_id)
+    for name in rosenv.REMOVED_VARIABLES:
+        os.environ.pop(name, None)
+    for name in (*rosenv.FIXED_VARIABLES, *rosenv.PROFILE_VARIABLES):  # the domain id is
+        os.environ[name] = wanted[name]  # passed to rclpy.init, not taken from the environment
 
 
-def _lock_is_held(path: Path) -> bool:
-    """True if another open file holds a flock on ``path`` (Fast DDS's owner-alive marker)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except FileNotFoundError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    finally:
-        os.close(fd)  # also drops our lock, if we got it
-    return False
-
-
-def remove_dead_fastdds_shm(candidates: set[str]) -> list[str]:
-    """Delete those of ``candidates`` (names in /dev/shm) left behind by dead Fast DDS processes.
-
-    Each Fast DDS segment ``fastrtps_<id>`` and port ``fastrtps_port<N>`` has a lock file
-    ``<name>_el`` that its owner keeps flock-ed while it lives. When that lock is free we take
-    it ourselves while deleting the files (and a port's ``sem.<name>_mutex``), so a process
-    that starts meanwhile sees the port as busy instead of losing it. Pass only names that
-    appeared during your own run: this never looks at anything else.
-    """
-    removed = []
-    lock_names = (n for n in candidates if n.startswith('fastrtps_') and n.endswith('_el'))
-    for lock_name in sorted(lock_names):
-        base = lock_name[:-len('_el')]
-        try:
-            fd = os.open(SHM_DIR / lock_name, os.O_RDONLY)
-        except FileNotFoundError:
-            continue
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:  # the owner is alive
-            os.close(fd)
-            continue
-        try:
-            for name in (base, f'sem.{base}_mutex', lock_name):
-                if name in candidates:
-                    try:
-                        (SHM_DIR / name).unlink()
-                        removed.append(name)
-                    except FileNotFoundError:
-                        pass
-        finally:
-            os.close(fd)
-    return removed
-
-
-class Launcher:
+class Launcher(Supervisor):
     """The processes of one test, on one ROS domain, and the probe that watches them."""
 
     def __init__(self, domain_id: int | None = None, *, cwd: Path = REPO_ROOT) -> None:
-        self._owns_domain = domain_id is None
-        self.domain_id = rosenv.allocate_domain_id() if domain_id is None else domain_id
-        self.cwd = cwd
-        self.processes: dict[str, ManagedProcess] = {}
+        super().__init__(domain_id, pythonpath=source_pythonpath(), cwd=cwd)
         self._probe: RosProbe | None = None
-        self._shm_before = _fastdds_shm_names()
-        self._closed = False
-
-    # -- processes -------------------------------------------------------------------------
 
     def child_environment(self, extra: Mapping[str, str] | None = None) -> dict[str, str]:
-        env = rosenv.ros_environment(self.domain_id)
-        env['PYTHONPATH'] = os.pathsep.join(
-            [*source_pythonpath(), *filter(None, [env.get('PYTHONPATH')])])
-        env.update(extra or {})
-        return env
+        return self.environment(extra)
 
-    def start(self, name: str, argv: Sequence[str], *, env: Mapping[str, str] | None = None,
-              cwd: Path | None = None) -> ManagedProcess:
-        """Start ``argv`` as process ``name`` (unique per test); ``env`` adds or overrides."""
-        if name in self.processes:
-            raise ValueError(f'a process named {name!r} was already started')
-        process = ManagedProcess(name, argv, self.child_environment(env), cwd or self.cwd)
-        self.processes[name] = process
-        return process
-
-    def start_module(self, name: str, module: str, *args: str,
-                     env: Mapping[str, str] | None = None) -> ManagedProcess:
-        """Start ``python -m module args...`` with this interpreter."""
-        return self.start(name, [sys.executable, '-m', module, *args], env=env)
-
-    def _process(self, process: ManagedProcess | str) -> ManagedProcess:
-        return self.processes[process] if isinstance(process, str) else process
-
-    def wait_for_output(self, process: ManagedProcess | str, pattern: str | re.Pattern[str],
+    def wait_for_output(self, process: ManagedProcess | str, pattern: Any,
                         timeout_s: float = DEFAULT_TIMEOUT_S,
-                        stream: str | None = None) -> re.Match[str]:
-        return self._process(process).wait_for_output(pattern, timeout_s, stream)
-
-    # -- topics ----------------------------------------------------------------------------
+                        stream: str | None = None) -> Any:
+        proc = self.processes[process] if isinstance(process, str) else process
+        return proc.wait_for_output(pattern, timeout_s, stream)
 
     @property
     def ros(self) -> RosProbe:
@@ -493,36 +258,6 @@ class Launcher:
                          timeout_s: float = DEFAULT_TIMEOUT_S,
                          qos: QoSProfile | None = None) -> Any:
         return self.ros.wait_for_message(topic, msg_type, predicate, timeout_s, qos)
-
-    # -- shutdown --------------------------------------------------------------------------
-
-    def shutdown(self, sigint_timeout_s: float = SIGINT_TIMEOUT_S,
-                 sigterm_timeout_s: float = SIGTERM_TIMEOUT_S) -> dict[str, int | None]:
-        """Stop every process group: SIGINT, then SIGTERM, then SIGKILL; return the exit codes.
-
-        Each phase signals the groups still alive and waits for them up to its timeout, so
-        well-behaved processes stop in parallel. Idempotent.
-        """
-        pending = [p for p in self.processes.values() if p.group_alive()]
-        phases = ((signal.SIGINT, sigint_timeout_s), (signal.SIGTERM, sigterm_timeout_s),
-                  (signal.SIGKILL, SIGKILL_TIMEOUT_S))
-        for sig, timeout_s in phases:
-            if not pending:
-                break
-            for process in pending:
-                process.signal_group(sig)
-            deadline = time.monotonic() + timeout_s
-            while pending and time.monotonic() < deadline:
-                time.sleep(POLL_PERIOD_S)
-                pending = [p for p in pending if p.group_alive()]
-        for process in self.processes.values():
-            process._finish()
-        return self.exit_codes
-
-    @property
-    def exit_codes(self) -> dict[str, int | None]:
-        """Exit code of every started process (None while it runs; negative: killed by signal)."""
-        return {name: p.returncode for name, p in self.processes.items()}
 
     def assert_exit_codes(self, expected: Mapping[str, int] | None = None) -> None:
         """Assert exit codes after :meth:`shutdown`; ``None`` means every process exited 0."""
@@ -542,27 +277,12 @@ class Launcher:
         """Shut everything down, close the probe, remove dead Fast DDS files, free the domain."""
         if self._closed:
             return
-        self._closed = True
         try:
             self.shutdown()
             if self._probe is not None:
                 self._probe.close()
-            new_files = _fastdds_shm_names() - self._shm_before
-            remove_dead_fastdds_shm(new_files)
         finally:
-            if self._owns_domain:
-                rosenv.release_domain_id(self.domain_id)
-
-    def report(self) -> str:
-        """One paragraph per process: how it ended and its last lines (printed at teardown)."""
-        return '\n'.join(f'{p.describe()}; last lines:\n{p.tail()}'
-                         for p in self.processes.values())
-
-    def __enter__(self) -> Launcher:
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        self.close()
+            super().close()
 
 
 @pytest.fixture

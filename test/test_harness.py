@@ -1,4 +1,7 @@
-"""Tests of the test harness itself, with the throwaway processes of _harness_nodes.py.
+"""Tests of the process supervisor (hsv_msgs_py.supervisor) and the test harness built on it,
+with the throwaway processes of _harness_nodes.py: readiness, output and message waits that
+fail with what was seen, the SIGINT -> SIGTERM -> SIGKILL phases, forked children, structured
+status, localhost-only environments, unique domains, Fast DDS files of killed nodes.
 
 Run: PYTHONPATH=test python -m pytest -p no:cacheprovider test/test_harness.py
 """
@@ -10,8 +13,12 @@ from pathlib import Path
 
 import pytest
 
-from harness import SHM_DIR, Launcher, WaitTimeout, _fastdds_shm_names, _lock_is_held
-from hsv_msgs_py import rosenv
+import fcntl
+import os
+
+from harness import Launcher, WaitTimeout
+from hsv_msgs_py import rosenv, status
+from hsv_msgs_py.supervisor import SHM_DIR, _fastdds_shm_names, describe_exit
 
 pytestmark = pytest.mark.ros
 
@@ -22,6 +29,21 @@ TALKER_PERIOD_S = '0.05'
 SHORT_PHASE_S = 0.3
 # A wait expected to fail: long enough to be a real wait, short to keep the suite fast.
 FAILING_WAIT_S = 0.5
+
+
+def _lock_is_held(path: Path) -> bool:
+    """True if another open file holds a flock on ``path`` (Fast DDS's owner-alive marker)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except FileNotFoundError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 def _is_gone(pid: int) -> bool:
@@ -148,3 +170,26 @@ def test_close_removes_shm_files_of_a_killed_node() -> None:
         assert left_by_kill, 'expected the SIGKILL to leave Fast DDS files behind'
     dead_after_close = {n for n in left_by_kill if (SHM_DIR / n).exists()}
     assert not dead_after_close
+
+
+def _forked_child() -> int:
+    print('child says hello', flush=True)
+    status.report('progress', t_s=1.5)
+    return 7
+
+
+def test_forked_child_output_status_and_exit_code() -> None:
+    with Launcher() as launcher:
+        child = launcher.start_forked('child', _forked_child)
+        child.wait_for_output(r'^child says hello$')
+        assert child.wait_for_status('progress')['t_s'] == 1.5
+        launcher.shutdown()
+        assert child.returncode == 7
+        assert os.environ.get(status.STATUS_FD_VAR) is None   # the parent is untouched
+
+
+def test_exit_descriptions_name_the_signal() -> None:
+    assert describe_exit(None) == 'is running'
+    assert describe_exit(3) == 'exited with code 3'
+    assert describe_exit(-9) == 'killed by SIGKILL'
+    assert describe_exit(-15) == 'killed by SIGTERM'

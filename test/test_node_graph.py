@@ -1,5 +1,11 @@
 """The ROS 2 node graph, launch_testing style: processes on a domain of their own, assertions
-while they run, SIGINT → SIGTERM → SIGKILL shutdown, exit codes asserted afterwards."""
+while they run, SIGINT → SIGTERM → SIGKILL shutdown, exit codes asserted afterwards.
+
+Verifies: both controllers' graph bags equal the offline runner's bags message for message
+(byte for byte); determinism under CPU load; the ``none`` mode with a user's controller that
+exits on the end-of-run signal; NaN on the loop; killed and hung nodes tripping the watchdog;
+one-line start errors; run.sh's Ctrl-C, results and controller swap.
+"""
 import os
 import signal
 import subprocess
@@ -7,14 +13,14 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from harness import Launcher
-from hsv_bringup.bag import iter_raw, load_run
+from hsv_bag.rosbag2 import open_bag
+from hsv_bag.runbag import load_run
 from hsv_bringup.offline import simulate
 from hsv_bringup.results import metrics_of
-from hsv_bringup.run import MODULES, params_file
+from hsv_bringup.run import NODE_MODULES, START_ORDER, GraphOptions, node_parameters, params_file
 from hsv_bringup.scenario import load_scenario
 from hsv_msgs_py import topics as T
 
@@ -23,7 +29,6 @@ pytestmark = pytest.mark.ros
 DURATION_S = 4.0          # shortened scenario: 401 samples, a few seconds of wall time
 SAMPLES = 401
 RUN_TIMEOUT_S = 120.0     # wall deadline of one shortened run on a loaded 2-core machine
-EQUAL_TOL = 1e-12         # node graph vs offline: same code, same order: we expect 0.0
 # Tracking bound over the first 4 s of the disturbed scenario (abrupt reference steps start
 # at 20 s, so this covers the start transient of the x̂(0) = 0 observer and the disturbance).
 MAX_ERR_DEG = 1.0
@@ -34,57 +39,36 @@ def _scenario(name='disturbed', *extra):
     return load_scenario(name, [f'duration_s={DURATION_S}', *extra])
 
 
-def start_graph(launch, scenario, controller, run_dir, roles=None, watchdog_s=5.0):
+def start_graph(launch, scenario, controller, run_dir, roles=None, watchdog_s=5.0, **opts):
     """Start the node set one process per node, as hsv-run does, from the same params file."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    params = params_file(scenario, controller, run_dir, watchdog_s)
-    roles = roles or [r for r in ('recorder', 'reference', 'eso', 'controller', 'plant')
-                      if r != 'controller' or controller != 'none']
-    for role in roles:
-        launch.start_module(role, MODULES[role], '--ros-args', '-r', f'__node:={role}',
+    nodes = node_parameters(scenario, controller, run_dir,
+                            GraphOptions(watchdog_s=watchdog_s, **opts))
+    params = params_file(nodes, run_dir)
+    for role in roles or [r for r in START_ORDER if r in nodes]:
+        launch.start_module(role, NODE_MODULES[role], '--ros-args', '-r', f'__node:={role}',
                             '--params-file', str(params))
     return run_dir / 'bag'
 
 
-def decoded(bag):
-    """{(topic, stamp): (names, values...)} of every loop message, decoded."""
-    out = {}
-    for topic, t_ns, raw in iter_raw(bag):
-        if topic == T.CLOCK.name:
-            out[topic, t_ns] = T.stamp_of(raw)
-        elif topic == T.REFERENCE.name:
-            out[topic, t_ns] = T.decode_pitch_trajectory(raw)
-        else:
-            out[topic, t_ns] = T.decode_joint_state(raw)
-    return out
+def raw_messages(bag):
+    return list(open_bag(bag).iter_raw())
 
 
 def assert_bags_equal(a, b):
-    da, db = decoded(a), decoded(b)
-    assert set(da) == set(db), f'topics/stamps differ: {sorted(set(da) ^ set(db))[:5]}'
-    worst = 0.0
-    for key, va in da.items():
-        vb = db[key]
-        if isinstance(va, int):
-            assert va == vb
-            continue
-        assert va[0] == vb[0], key                     # stamp
-        flat_a = np.concatenate([np.asarray(x, dtype=float).ravel() for x in va[1:]
-                                 if not isinstance(x, list)])
-        flat_b = np.concatenate([np.asarray(x, dtype=float).ravel() for x in vb[1:]
-                                 if not isinstance(x, list)])
-        if len(va) > 2:
-            assert va[1] == vb[1], key                 # names
-        worst = max(worst, float(np.max(np.abs(flat_a - flat_b))) if flat_a.size else 0.0)
-    assert worst <= EQUAL_TOL, f'largest difference {worst:g}'
-    return worst
+    """The same messages (topic, stamp, serialized bytes), in the same order."""
+    ma, mb = raw_messages(a), raw_messages(b)
+    assert len(ma) == len(mb), f'{len(ma)} messages against {len(mb)}'
+    diff = [i for i, (x, y) in enumerate(zip(ma, mb)) if x != y]
+    assert not diff, f'{len(diff)} messages differ, the first: {ma[diff[0]][:2]}'
 
 
 @pytest.mark.parametrize('controller', ['backstepping', 'adrc'])
 def test_graph_run_equals_offline_run(ros_launch, tmp_path, controller):
     scenario = _scenario()
     bag = start_graph(ros_launch, scenario, controller, tmp_path / 'graph')
-    ros_launch.wait_for_output('recorder', r'run complete t_s=4\.000', RUN_TIMEOUT_S)
+    done = ros_launch.processes['recorder'].wait_for_status('complete', RUN_TIMEOUT_S)
+    assert done['t_s'] == DURATION_S
     ros_launch.wait_for_output('plant', r'all nodes ready', 5.0)
     ros_launch.shutdown()
     ros_launch.assert_exit_codes()        # every node stops cleanly (0) on SIGINT
@@ -95,7 +79,7 @@ def test_graph_run_equals_offline_run(ros_launch, tmp_path, controller):
     assert ('gamma_hat' in fields) == (controller == 'backstepping')
     assert ('kp_ps2' in fields) == (controller == 'adrc')
     simulate(scenario, controller, tmp_path / 'offline')
-    assert assert_bags_equal(bag, tmp_path / 'offline') == 0.0
+    assert_bags_equal(bag, tmp_path / 'offline')
 
 
 def _cpu_hogs(seconds):
@@ -113,7 +97,7 @@ def test_graph_deterministic_under_cpu_load(tmp_path):
             with Launcher() as launch:
                 try:
                     bags.append(start_graph(launch, scenario, 'backstepping', tmp_path / str(i)))
-                    launch.wait_for_output('recorder', r'run complete', RUN_TIMEOUT_S)
+                    launch.processes['recorder'].wait_for_status('complete', RUN_TIMEOUT_S)
                     launch.shutdown()
                     launch.assert_exit_codes()
                 except BaseException:
@@ -123,7 +107,7 @@ def test_graph_deterministic_under_cpu_load(tmp_path):
             for h in hogs:
                 h.kill()
                 h.wait()
-    assert assert_bags_equal(bags[0], bags[1]) == 0.0
+    assert_bags_equal(bags[0], bags[1])
 
 
 def test_none_mode_driven_by_a_user_controller(ros_launch, tmp_path):
@@ -131,14 +115,22 @@ def test_none_mode_driven_by_a_user_controller(ros_launch, tmp_path):
     bag = start_graph(ros_launch, scenario, 'none', tmp_path)
     time.sleep(1.0)   # the plant must wait for the user's controller, not start without it
     assert 'all nodes ready' not in ros_launch.processes['plant'].output()
-    ros_launch.start_module('user_controller', '_pd_controller', '--ros-args', '-p',
-                            'use_sim_time:=true')
-    ros_launch.wait_for_output('recorder', r'run complete', RUN_TIMEOUT_S)
+    user = ros_launch.start_module('user_controller', '_pd_controller', '--ros-args', '-p',
+                                   'use_sim_time:=true')
+    ros_launch.processes['recorder'].wait_for_status('complete', RUN_TIMEOUT_S)
+    # The user's node exits by itself on the latched end-of-run signal.
+    user.wait_for_output(r'run ended: complete', 10.0)
+    deadline = time.monotonic() + 10.0
+    while user.returncode is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert user.returncode == 0
     ros_launch.shutdown()
     ros_launch.assert_exit_codes()
     run = load_run(bag)
     assert run.counts[T.FIN_CMD.name] == SAMPLES and run.counts[T.INTERNALS.name] == 0
     assert metrics_of(run).max_err_deg < MAX_ERR_DEG
+    info = __import__('yaml').safe_load(run.custom_data['hsv.run'])
+    assert info['controller'] == 'my_controller' and info['outcome'] == 'complete'
 
 
 def test_nan_on_a_loop_topic_stops_the_run(ros_launch, tmp_path):
@@ -146,7 +138,11 @@ def test_nan_on_a_loop_topic_stops_the_run(ros_launch, tmp_path):
     ros_launch.start_module('user_controller', '_pd_controller', '--nan-at-step', '123')
     ros_launch.wait_for_output('plant', r'plant: error: non-finite value on hsv/fin_cmd: '
                                r'position\[elevator\] = nan at t = 1\.230000 s', RUN_TIMEOUT_S)
-    ros_launch.wait_for_output('recorder', r'went silent', RUN_TIMEOUT_S)
+    line = ros_launch.wait_for_output('recorder', r'recorder: error: watchdog: .*',
+                                      RUN_TIMEOUT_S)
+    # Every topic reached step 123; the plant is gone: the message says so, blaming nobody else.
+    assert 'the plant did not publish step 124' in line.group(0)
+    assert 'its publisher is gone' in line.group(0)
     ros_launch.shutdown()
     codes = ros_launch.exit_codes
     assert codes['plant'] == 3 and codes['recorder'] == 4
@@ -158,7 +154,8 @@ def test_nan_on_a_loop_topic_stops_the_run(ros_launch, tmp_path):
 def test_silent_eso_trips_the_watchdog(ros_launch, tmp_path, how):
     bag = start_graph(ros_launch, load_scenario('nominal', ['duration_s=150']), 'backstepping',
                       tmp_path, watchdog_s=WATCHDOG_S)
-    ros_launch.wait_for_output('recorder', r'progress t_s=[1-9]', RUN_TIMEOUT_S)
+    ros_launch.processes['recorder'].wait_for_status('progress', RUN_TIMEOUT_S,
+                                                     lambda r: r['t_s'] >= 1.0)
     eso = ros_launch.processes['eso']
     eso.signal_group(signal.SIGKILL if how == 'crash' else signal.SIGSTOP)
     t0 = time.monotonic()
@@ -166,6 +163,8 @@ def test_silent_eso_trips_the_watchdog(ros_launch, tmp_path, how):
         'recorder', r'recorder: error: watchdog: .*hsv/eso/estimate \(from eso\) went silent: '
         r'last step (\d+)', WATCHDOG_S + 10.0)
     assert time.monotonic() - t0 < WATCHDOG_S + 5.0
+    if how == 'hang':                 # a stopped node still has its publisher: never "gone"
+        assert 'publisher is gone' not in line.string
     last_step = int(line.group(1))
     ros_launch.wait_for_output('recorder', r'bag closed', 10.0)
     if how == 'hang':
@@ -188,7 +187,7 @@ def test_bad_parameter_stops_node_with_one_line_error(ros_launch):
         time.sleep(0.05)   # it stops by itself
     ros_launch.shutdown()
     assert ros_launch.exit_codes['plant'] == 2
-    errors = [line for line in plant.lines() if 'error' in line]
+    errors = [line for line in plant.lines() if ': error: ' in line]
     assert errors == ['plant: error: parameter plant.mass_scale = -1.0 is out of range: '
                       'allowed (0, 10]']
 
@@ -198,6 +197,9 @@ def _alive_with(arg):
     for d in Path('/proc').iterdir():
         if d.name.isdigit():
             try:
+                stat = (d / 'stat').read_text()
+                if stat[stat.rindex(')') + 2] in 'ZX':
+                    continue
                 if arg in (d / 'cmdline').read_bytes().decode(errors='replace'):
                     pids.append(int(d.name))
             except OSError:
@@ -211,12 +213,14 @@ def test_run_script_ctrl_c_stops_everything_and_keeps_the_bag(ros_launch, tmp_pa
                                   str(run_dir), '--domain-id', str(ros_launch.domain_id))
     ros_launch.wait_for_output(run, r't = +[1-9]\d*\.\d+ / 150 s', RUN_TIMEOUT_S)
     os.kill(run.pid, signal.SIGINT)           # Ctrl-C reaches the script (its own group)
-    ros_launch.wait_for_output(run, r'bag closed \(readable', 30.0)
+    line = ros_launch.wait_for_output(run, r'bag closed \(readable, up to t = ([\d.]+) s',
+                                      30.0)
     ros_launch.shutdown()
     assert ros_launch.exit_codes['run'] == 130
-    assert _alive_with(str(run_dir / 'params.yaml')) == []    # no node outlives the script
+    assert _alive_with(str(run_dir)) == []    # no node (forked or not) outlives the script
     data = load_run(run_dir / 'bag')
     assert data.counts[T.MEASURED.name] > 100
+    assert float(line.group(1)) == pytest.approx(data.t_s[-1], abs=0.011)
 
 
 def test_run_script_swaps_controller_and_prints_results(ros_launch, tmp_path):

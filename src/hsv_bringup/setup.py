@@ -4,18 +4,19 @@ package_name = 'hsv_bringup'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=[package_name],
-    package_data={package_name: ['scenarios/*.yaml']},
+    package_data={package_name: ['scenarios/*.yaml', 'foxglove/*.json']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/foxglove', ['hsv_bringup/foxglove/hsv_layout.json']),
     ],
-    install_requires=['setuptools', 'numpy', 'pyyaml', 'rosbags', 'matplotlib', 'hsv_msgs_py', 'hsv_plant', 'hsv_reference', 'hsv_eso', 'hsv_controller'],
-    zip_safe=True,
+    install_requires=['setuptools', 'numpy', 'numba', 'pyyaml', 'matplotlib', 'hsv_msgs_py', 'hsv_plant', 'hsv_reference', 'hsv_eso', 'hsv_controller', 'hsv_bag'],
+    zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Scenarios, the offline closed-loop runner, the recorder and run orchestration, metrics and bag tools.',
+    description='Running a scenario: scenarios, the compiled closed loop and batch engine, the offline runner, the node graph (supervisor, recorder, live view) and its results.',
     license='Apache-2.0',
-    entry_points={'console_scripts': ['recorder_node = hsv_bringup.recorder:main', 'hsv-simulate = hsv_bringup.offline:main', 'hsv-run = hsv_bringup.run:main', 'hsv-compare = hsv_bringup.compare:main', 'hsv-inspect = hsv_bringup.inspect:main', 'hsv-replay = hsv_bringup.replay:main']},
+    entry_points={'console_scripts': ['recorder_node = hsv_bringup.recorder:main', 'hsv-simulate = hsv_bringup.offline:main', 'hsv-run = hsv_bringup.run:main']},
 )

@@ -4,18 +4,18 @@ package_name = 'hsv_controller'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=[package_name],
     package_data={package_name: ['gains/*.yaml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'hsv_msgs_py', 'hsv_plant', 'hsv_eso', 'hsv_reference'],
-    zip_safe=True,
+    install_requires=['setuptools', 'numpy', 'numba', 'scipy', 'pyyaml', 'hsv_msgs_py', 'hsv_eso'],
+    zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Adaptive backstepping (eqs. 21-26) and ADRC (eq. 36) pitch laws, GA gain tuning, and the controller node.',
+    description='Adaptive backstepping (eqs. 21-26) and ADRC (eq. 36) pitch laws (kernels), gain tables, GA tuning and the controller node.',
     license='Apache-2.0',
     entry_points={'console_scripts': ['controller_node = hsv_controller.node:main', 'hsv-tune-adrc = hsv_controller.tuning:main']},
 )

@@ -4,18 +4,19 @@ package_name = 'hsv_msgs_py'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=[package_name],
-    package_data={package_name: []},
+    package_data={package_name: ['config/*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', ['hsv_msgs_py/config/fastdds_localhost.xml']),
     ],
-    install_requires=['setuptools', 'pyyaml'],
-    zip_safe=True,
+    install_requires=['setuptools', 'numpy', 'numba', 'pyyaml'],
+    zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Topic contract (names, standard message types, QoS, conversions) and shared ROS-free config helpers for the HSV pitch autopilot.',
+    description='Topic contract (names, standard message types, QoS, CDR codecs), validated config dataclasses, shared kernels, loopback DDS environment, node plumbing and the process supervisor of the HSV pitch autopilot.',
     license='Apache-2.0',
     entry_points={'console_scripts': []},
 )

@@ -4,18 +4,18 @@ package_name = 'hsv_reference'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=[package_name],
     package_data={package_name: []},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'hsv_msgs_py'],
-    zip_safe=True,
+    install_requires=['setuptools', 'numpy', 'numba', 'scipy', 'hsv_msgs_py'],
+    zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Reentry pitch reference trajectories with analytic derivatives, and the reference node.',
+    description='Reentry pitch reference profiles with analytic derivatives (kernel) and the reference node.',
     license='Apache-2.0',
     entry_points={'console_scripts': ['reference_node = hsv_reference.node:main']},
 )

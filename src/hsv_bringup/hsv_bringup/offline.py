@@ -1,94 +1,164 @@
-"""Offline closed loop: reference → controller → plant → ESO → controller in one process.
+"""Offline closed loop: the whole run in one process, on the compiled loop (:mod:`hsv_bringup.loop`).
 
-It calls exactly the cores the nodes call (:class:`PlantCore`, :class:`ReferenceCore`,
-:class:`EsoCore`, :class:`ControllerCore`), in the loop's causal order, and writes the same
-serialized messages the node graph records, so its bag is equal to a node-graph bag of the same
-scenario and controller, and every bag tool works on it.
+The same kernels the nodes call, in the loop's causal order, from the same node
+configurations (:func:`hsv_bringup.scenario.node_configs`); the run's trace is written to a run
+bag with the same serialized messages the node graph records (a test shows the bags equal), and
+the report is computed from the arrays the run already holds.
 
 ``hsv-simulate --controller backstepping --scenario disturbed --out runs/x``
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 import yaml
 
+from hsv_bag.runbag import RUN_KEY, SCENARIO_KEY, RunBagWriter, RunData
+from hsv_controller.core import INTERNALS_FIELDS, LAWS, describe_law
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import ConfigError
-from hsv_controller.core import LAWS, ControllerCore
-from hsv_eso.core import EsoCore
-from hsv_plant.core import PlantCore
-from hsv_reference.core import ReferenceCore
+from hsv_plant.dynamics import status_message
 
-from hsv_bringup.bag import RUN_KEY, SCENARIO_KEY, BagError, RunBagWriter
-from hsv_bringup.results import new_run_dir, report
-from hsv_bringup.scenario import Scenario, load_scenario, node_configs, run_info
+from hsv_bringup import loop as L
+from hsv_bringup.metrics import Metrics, metrics_from_acc
+from hsv_bringup.scenario import Scenario, node_configs, run_info
 
-
-class _NoBag:
-    """Stands in for the bag when only the loop's speed is of interest (benchmarks)."""
-
-    def write_sample(self, t_ns: int, items: object) -> None:
-        pass
-
-    def __enter__(self) -> '_NoBag':
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        pass
+SEGMENT_SAMPLES = 100_000        # the loop runs in segments: progress and Ctrl-C between them
 
 
-def simulate(scenario: Scenario, controller: str, bag_path: Path | str | None,
-             progress: Callable[[float], None] | None = None) -> int:
-    """Run the closed loop for the whole scenario, writing a run bag (``None``: no bag).
+class LoopFailure(ValueError):
+    """The run stopped before its end (the plant left its model, a non-finite value)."""
 
-    Returns the number of samples."""
+
+@dataclasses.dataclass(frozen=True)
+class OfflineRun:
+    """What an offline run produced."""
+
+    scenario: Scenario
+    controller: str
+    law: str
+    info: dict
+    t_ns: np.ndarray                 # stamps of the samples done
+    trace: np.ndarray                # (samples, N_TRACE) the loop's values, columns TRACE_COLUMNS
+    metrics: Metrics
+    failure: str | None              # why the run stopped early, or None
+
+    @property
+    def samples(self) -> int:
+        return len(self.t_ns)
+
+
+def _loop_failure(status: int, t_s: float) -> str:
+    if status >> L.ESO_STATUS_SHIFT:
+        return f'eso: non-finite input at t = {t_s:.3f} s'
+    return status_message(status, f'at t = {t_s:.3f} s')
+
+
+def run_trace(scenario: Scenario, controller: str,
+              progress: Callable[[float], None] | None = None) -> OfflineRun:
+    """The compiled closed loop over the whole scenario; returns its trace and metrics."""
     if controller not in LAWS:
         raise ConfigError(f'controller {controller!r} is not allowed offline: allowed '
                           + ', '.join(LAWS))
     cfgs = node_configs(scenario, controller)
-    plant = PlantCore(cfgs.plant)
-    reference = ReferenceCore(cfgs.reference)
-    eso = EsoCore(cfgs.eso)
-    ctrl = ControllerCore(cfgs.controller)
-    live = eso.needs_flight_condition
-    custom = {SCENARIO_KEY: scenario.to_yaml(),
-              RUN_KEY: yaml.safe_dump(run_info(scenario, controller, 'offline', ctrl.describe()),
-                                      sort_keys=False)}
-    clock, true_state, measured = T.CLOCK.name, T.TRUE_STATE.name, T.MEASURED.name
-    ref_topic, est_topic, fin_topic, int_topic = (T.REFERENCE.name, T.ESTIMATE.name,
-                                                  T.FIN_CMD.name, T.INTERNALS.name)
-    every = max(1, plant.final_step // 20)
-    with RunBagWriter(bag_path, custom) if bag_path is not None else _NoBag() as bag:
-        write_sample = bag.write_sample
-        while True:
-            p = plant.outputs()
-            t_ns, s = p.t_ns, p.sample
-            r = reference.on_sample(t_ns)
-            e = eso.on_sample(t_ns, s.pitch_measured_rad, s.pitch_rate_measured_radps,
-                              s.fin_applied_rad, s.speed_mps if live else 0.0,
-                              s.altitude_m if live else 0.0)
-            c = ctrl.on_sample(t_ns, r.sample.phi_rad, r.sample.phi_dot_radps,
-                               r.sample.phi_ddot_radps2, s.pitch_measured_rad,
-                               s.pitch_rate_measured_radps, e.x1_hat_rad, e.x2_hat_radps,
-                               e.f_hat_radps2, e.b0_radps2)
-            write_sample(t_ns, ((clock, p.clock_raw), (true_state, p.true_state_raw),
-                                (measured, p.measured_raw), (ref_topic, r.raw),
-                                (est_topic, e.raw), (fin_topic, c.fin_cmd_raw),
-                                (int_topic, c.internals_raw)))
-            if progress is not None and p.k % every == 0:
-                progress(s.t_s)
-            if plant.done:
-                break
-            plant.apply(c.fin_cmd_rad)
-    for w in plant.new_warnings():
-        print(f'warning: {w}', file=sys.stderr)
-    return plant.final_step + 1
+    lp = L.compile_loop(cfgs.plant, cfgs.reference, cfgs.eso, cfgs.controller, cfgs.trim_point)
+    trace = np.zeros((lp.final_step + 1, L.N_TRACE))
+    no_env = np.zeros(0)
+    ls = L.loop_init(lp)
+    status = L.STATUS_OK
+    while ls.next_k <= lp.final_step:
+        ls, status = L.run_loop(lp, ls, ls.next_k + SEGMENT_SAMPLES - 1, trace, no_env, 1)
+        if status != L.STATUS_OK:
+            break
+        if progress is not None:
+            progress(T.seconds((ls.next_k - 1) * lp.sample_time_ns))
+    done = ls.acc.n                  # samples whose row is complete
+    t_ns = np.arange(done, dtype=np.int64) * lp.sample_time_ns
+    failure = None if status == L.STATUS_OK else _loop_failure(status, T.seconds(
+        done * lp.sample_time_ns))
+    law = describe_law(cfgs.controller)
+    info = run_info(scenario, controller, 'offline', law, cfgs.initial_pitch_rad)
+    metrics = metrics_from_acc(ls.acc, T.seconds(lp.sample_time_ns), failure is not None)
+    return OfflineRun(scenario, controller, law, info, t_ns, trace[:done], metrics, failure)
+
+
+def bag_messages(run: OfflineRun) -> list[tuple[str, np.ndarray]]:
+    """Every sample's serialized messages, per topic in the contract's order."""
+    t, tr = run.t_ns, run.trace
+    fields = INTERNALS_FIELDS[run.controller]
+    cols = {T.MEASURED.name: (L.TR_MEASURED, len(L.MEASURED_COLUMNS), T.MEASURED_CODEC),
+            T.TRUE_STATE.name: (L.TR_TRUE, len(L.TRUE_STATE_COLUMNS), T.TRUE_STATE_CODEC),
+            T.REFERENCE.name: (L.TR_REFERENCE, 3, T.REFERENCE_CODEC),
+            T.ESTIMATE.name: (L.TR_ESTIMATE, len(L.ESTIMATE_COLUMNS), T.ESTIMATE_CODEC),
+            T.FIN_CMD.name: (L.TR_FIN_CMD, 1, T.FIN_CMD_CODEC),
+            T.INTERNALS.name: (L.TR_INTERNALS, len(fields), T.internals_codec(fields))}
+    out = []
+    for topic in T.RECORDED:
+        if topic is T.CLOCK:
+            out.append((topic.name, T.CLOCK_CODEC.encode_many(t)))
+            continue
+        first, n, codec = cols[topic.name]
+        out.append((topic.name, codec.encode_many(t, tr[:, first:first + n])))
+    return out
+
+
+def custom_data(run: OfflineRun) -> dict[str, str]:
+    info = dict(run.info, outside_fit_box=list(run.metrics.outside_fit_box),
+                failure=run.failure)
+    return {SCENARIO_KEY: run.scenario.to_yaml(), RUN_KEY: yaml.safe_dump(info, sort_keys=False)}
+
+
+def write_bag(run: OfflineRun, bag_path: Path | str) -> Path:
+    """The run bag of an offline run (closed, readable)."""
+    with RunBagWriter(bag_path, custom_data(run)) as bag:
+        bag.write_run(run.t_ns, bag_messages(run))
+    return Path(bag_path)
+
+
+def run_data(run: OfflineRun) -> RunData:
+    """The run as :class:`~hsv_bag.runbag.RunData`, from its arrays (no bag read)."""
+    tr = run.trace
+
+    def cols(first: int, names) -> dict[str, np.ndarray]:
+        return {n: tr[:, first + i] for i, n in enumerate(names)}
+
+    meas = tr[:, L.TR_MEASURED:L.TR_MEASURED + 4]
+    fields = INTERNALS_FIELDS[run.controller]
+    n = run.samples
+    counts = {t.name: n for t in T.RECORDED}
+    counts['sample_time_ns'] = int(run.t_ns[1] - run.t_ns[0]) if n > 1 else 0
+    return RunData(
+        path=None, custom_data=custom_data(run), t_s=run.t_ns / T.NS_PER_S,
+        reference=cols(L.TR_REFERENCE, L.REFERENCE_COLUMNS),
+        measured={'pitch_rad': meas[:, 0], 'fin_applied_rad': meas[:, 1],
+                  'pitch_rate_radps': meas[:, 2], 'fin_rate_radps': meas[:, 3]},
+        true_state=cols(L.TR_TRUE, L.TRUE_STATE_COLUMNS),
+        estimate=cols(L.TR_ESTIMATE, L.ESTIMATE_COLUMNS), fin_cmd_rad=tr[:, L.TR_FIN_CMD],
+        internals=cols(L.TR_INTERNALS, fields), counts=counts,
+        topics=tuple(t.name for t in T.RECORDED))
+
+
+def simulate(scenario: Scenario, controller: str, bag_path: Path | str | None,
+             progress: Callable[[float], None] | None = None) -> OfflineRun:
+    """Run the closed loop for the whole scenario and write its run bag (``None``: no bag).
+
+    A run that stops early (the plant left its model) still writes its bag up to the last
+    complete sample and then raises :class:`LoopFailure`."""
+    run = run_trace(scenario, controller, progress)
+    if bag_path is not None:
+        write_bag(run, bag_path)
+    if run.failure is not None:
+        raise LoopFailure(run.failure + (f' (bag closed up to t = '
+                                         f'{T.seconds(int(run.t_ns[-1])) if run.samples else 0:.2f} s)'
+                                         if bag_path is not None else ''))
+    return run
 
 
 def build_parser(prog: str) -> argparse.ArgumentParser:
@@ -110,18 +180,20 @@ def overrides(args: argparse.Namespace) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from hsv_bringup.results import RunDirError, prepare_run_dir, report, write_run_files
+
     args = build_parser('hsv-simulate').parse_args(argv)
     try:
+        from hsv_bringup.scenario import load_scenario
         scenario = load_scenario(args.scenario, overrides(args))
         if args.controller not in LAWS:
             raise ConfigError(f'--controller {args.controller!r} is not allowed offline: '
                               'allowed ' + ', '.join(LAWS))
-        run_dir = new_run_dir(args.out, scenario.name, args.controller, 'offline')
-    except (ConfigError, BagError, ValueError) as exc:
+        node_configs(scenario, args.controller)          # every derived value checked first
+        run_dir = prepare_run_dir(args.out, scenario.name, args.controller, 'offline')
+    except (ConfigError, RunDirError, ValueError, OSError) as exc:
         print(f'hsv-simulate: error: {exc}', file=sys.stderr)
         return 2
-    bag_path = run_dir / 'bag'
-    (run_dir / 'scenario.yaml').write_text(scenario.to_yaml())
     start = time.perf_counter()
 
     def progress(t_s: float) -> None:
@@ -132,17 +204,27 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr, flush=True)
 
     try:
-        samples = simulate(scenario, args.controller, bag_path, progress)
+        run = run_trace(scenario, args.controller, progress)
+        bag = write_bag(run, run_dir / 'bag')
     except KeyboardInterrupt:
-        print(f'hsv-simulate: interrupted; bag closed (readable): {bag_path}', file=sys.stderr)
+        print('hsv-simulate: interrupted before the bag was written; nothing recorded',
+              file=sys.stderr)
         return 130
-    except (ConfigError, ValueError) as exc:
-        print(f'hsv-simulate: error: {exc}', file=sys.stderr)
-        return 2
+    except OSError as exc:
+        print(f'hsv-simulate: error: writing {run_dir / "bag"}: {exc.strerror}', file=sys.stderr)
+        return 1
     wall = time.perf_counter() - start
-    print(f'offline run: {samples} samples, {scenario.duration_s:g} s simulated in {wall:.2f} s '
-          f'(real-time factor {scenario.duration_s / wall:.0f})', file=sys.stderr)
-    print(report(run_dir, bag_path))
+    write_run_files(run_dir, run.scenario)
+    for w in run.metrics.outside_fit_box:
+        print(f'hsv-simulate: warning: left the winged-cone fit box: {w}', file=sys.stderr)
+    if run.failure is not None:
+        print(f'hsv-simulate: error: {run.failure}; bag closed up to t = '
+              f'{T.seconds(int(run.t_ns[-1])) if run.samples else 0:.2f} s: {bag}',
+              file=sys.stderr)
+        return 1
+    print(f'offline run: {run.samples} samples, {scenario.duration_s:g} s simulated in '
+          f'{wall:.3f} s (real-time factor {scenario.duration_s / wall:.0f})', file=sys.stderr)
+    print(report(run_dir, run_data(run), run.info, run.metrics, bag))
     return 0
 
 

@@ -1,34 +1,65 @@
-"""Run directories and the results printed at the end of every run (offline or node graph)."""
+"""Run directories and the results printed at the end of every run (offline or node graph).
+
+A run directory holds ``bag/``, ``scenario.yaml``, ``metrics.json`` and ``metrics.md`` (and, for
+node-graph runs, ``params.yaml`` and ``logs/``). It is always new: an existing directory that
+holds anything is refused, so no user file is ever overwritten.
+"""
 from __future__ import annotations
 
 import datetime
 import json
+import math
 from pathlib import Path
+from typing import Any
 
 import yaml
 
-from hsv_bringup.bag import RUN_KEY, BagError, RunData, load_run
+from hsv_bag.runbag import RUN_KEY, RunData
+
 from hsv_bringup.metrics import Metrics, compute_metrics, format_table
 
 PAPER_DISTURBANCE_NM = 2e3   # the paper's M_gz amplitude
 
 
-def new_run_dir(out: str | None, scenario: str, controller: str, source: str) -> Path:
-    """``out`` (must not hold a bag yet) or ``runs/<time>_<scenario>_<controller>_<source>``."""
+class RunDirError(ValueError):
+    """The run directory cannot be used (one line)."""
+
+
+def prepare_run_dir(out: str | None, scenario: str, controller: str, source: str) -> Path:
+    """``out`` (new, or an empty directory) or ``runs/<time>_<scenario>_<controller>_<source>``,
+    created. Raises :class:`RunDirError` for a directory that holds files or cannot be made."""
     if out is None:
         stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
         path = Path('runs') / f'{stamp}_{scenario}_{controller}_{source}'
     else:
         path = Path(out)
-    if (path / 'bag').exists():
-        raise BagError(f'{path / "bag"} exists already: choose a new --out directory')
-    path.mkdir(parents=True, exist_ok=True)
+    if path.exists():
+        if not path.is_dir():
+            raise RunDirError(f'--out {path} is a file: give a new directory')
+        if any(path.iterdir()):
+            raise RunDirError(f'--out {path} exists and is not empty: give a new directory '
+                              '(nothing is overwritten)')
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / '.hsv-write-test'
+        probe.write_bytes(b'')
+        probe.unlink()
+    except OSError as exc:
+        raise RunDirError(f'cannot create --out {path}: {exc.strerror}') from None
     return path
+
+
+def write_run_files(run_dir: Path, scenario: Any) -> None:
+    """``scenario.yaml`` of the run (the fully resolved scenario)."""
+    (run_dir / 'scenario.yaml').write_text(scenario.to_yaml())
 
 
 def run_info_of(run: RunData) -> dict:
     text = run.custom_data.get(RUN_KEY, '')
-    info = yaml.safe_load(text) if text else None
+    try:
+        info = yaml.safe_load(text) if text else None
+    except yaml.YAMLError:
+        info = None
     return info if isinstance(info, dict) else {}
 
 
@@ -45,24 +76,39 @@ def disturbance_note(amplitude_nm: float) -> str:
     return f'M_gz amplitude {amplitude_nm:.3g} N m ({kind}; the paper uses 2e3 N m)'
 
 
+class MissingTopics(ValueError):
+    """A run lacks a topic a result needs (one line naming it)."""
+
+
 def metrics_of(run: RunData) -> Metrics:
-    import math
+    """The metrics of a recorded run (the same kernel the loop accumulates them with)."""
+    from hsv_msgs_py import topics as T
+
+    missing = run.missing(T.TRUE_STATE, T.REFERENCE, T.ESTIMATE)
+    if missing:
+        raise MissingTopics(f'cannot compute the metrics of {run.path or "the run"}: the bag has '
+                            f'no {", ".join(missing)} (recorded with --record-exclude?)')
     info = run_info_of(run)
-    return compute_metrics(run, math.radians(float(info.get('fin_limit_deg', 30.0))))
+    dt = run.counts['sample_time_ns'] * 1e-9
+    return compute_metrics(run.t_s, run.reference['phi_r_rad'], run.true_state,
+                           run.estimate['f_hat_radps2'],
+                           math.radians(float(info.get('fin_limit_deg', 30.0))), dt)
 
 
-def report(run_dir: Path, bag_path: Path) -> str:
+def report(run_dir: Path, run: RunData, info: dict, m: Metrics, bag_path: Path) -> str:
     """Metrics of a finished run as text; also writes metrics.json and metrics.md."""
-    run = load_run(bag_path)
-    info = run_info_of(run)
-    m = metrics_of(run)
-    head = [f"scenario   {info.get('scenario')}  ({disturbance_note(float(info.get('disturbance_amplitude_nm', 0.0)))}; "
+    head = [f"scenario   {info.get('scenario')}  "
+            f"({disturbance_note(float(info.get('disturbance_amplitude_nm', 0.0)))}; "
             f"mass x{info.get('mass_scale')}, inertia x{info.get('inertia_scale')})",
             f"controller {info.get('law')}",
             f"source     {info.get('source')}, {m.samples} samples over {m.duration_s:g} s",
             f'bag        {bag_path}']
-    table = format_table([(label(run), m)])
+    if m.outside_fit_box:
+        head.append('validity   OUTSIDE the winged-cone fit box: '
+                    + '; '.join(m.outside_fit_box) + ' (the model is not trusted there)')
+    table = format_table([(f"{info.get('scenario', '?')}/{info.get('controller', '?')}/"
+                           f"{info.get('source', '?')}", m)])
     (run_dir / 'metrics.json').write_text(json.dumps({'run': info, 'metrics': m.as_dict()},
-                                                     indent=2) + '\n')
+                                                     indent=2, allow_nan=True) + '\n')
     (run_dir / 'metrics.md').write_text('\n'.join(head) + '\n\n' + table + '\n')
     return '\n'.join(head) + '\n\n' + table

@@ -1,131 +1,101 @@
-"""Run the node graph: start every node as its own process, record a bag, print the results.
+"""Run the node graph: every node its own process, a bag recorded, the results printed.
 
 ``hsv-run [--controller backstepping|adrc|none] [--scenario NAME] [--set KEY=VALUE ...]
-[--duration S] [--out DIR]``
+[--duration S] [--out DIR] [--clock-rate HZ] [--record-topics T,..] [--record-exclude T,..]
+[--real-time-factor X] [--live-view] [--plot] ...`` (``--help`` for all options)
 
 Processes: recorder, reference, ESO, controller (unless ``none``) and plant, each with
 ``--ros-args --params-file <run>/params.yaml`` and ``use_sim_time`` on, in a ROS domain of
-their own (loopback-only DDS, see :mod:`hsv_msgs_py.rosenv`). The run ends when the recorder
-has the final sample (exit 0), when any node fails or the recorder's watchdog fires (exit 1,
-naming the node or the silent topic), or on Ctrl-C / SIGTERM (exit 130). On every path all
-nodes are stopped (SIGINT → SIGTERM → SIGKILL) and the bag is closed and readable.
+their own (loopback-only DDS, see :mod:`hsv_msgs_py.rosenv`), started by the supervisor
+(:mod:`hsv_msgs_py.supervisor`) as forked children of this process, which has imported rclpy
+and loaded the compiled kernels once for all of them. Everything the run needs is checked
+before the run directory is created. The run ends when the recorder has the final sample
+(exit 0), when any node fails or the recorder's watchdog fires (exit 1, naming the node or the
+silent topic), or on Ctrl-C / SIGTERM (exit 130). On every path all nodes are stopped (SIGINT →
+SIGTERM → SIGKILL), and what the bag holds is read back before it is reported.
 """
 from __future__ import annotations
 
-import collections
+import argparse
+import dataclasses
 import math
-import os
 import signal
-import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import yaml
 
-from hsv_controller.core import ControllerCore
+from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import ConfigError, flatten
-from hsv_msgs_py.rosenv import allocate_domain_id, ignore_stop_signals, ros_environment
+from hsv_msgs_py.rosenv import DOMAIN_ID_ALLOWED, check_domain_id, ignore_stop_signals
 
-from hsv_bringup.bag import BagError
 from hsv_bringup.offline import build_parser, overrides
-from hsv_bringup.recorder import RecorderConfig
-from hsv_bringup.results import new_run_dir, report
-from hsv_bringup.scenario import CONTROLLERS, Scenario, load_scenario, node_configs, run_info
+from hsv_bringup.recording import RecorderConfig
+from hsv_bringup.results import RunDirError, prepare_run_dir, write_run_files
+from hsv_bringup.scenario import CONTROLLERS, NodeConfigs, Scenario, load_scenario, node_configs
+from hsv_bringup.scenario import run_info
 
-MODULES = {'recorder': 'hsv_bringup.recorder', 'reference': 'hsv_reference.node',
-           'eso': 'hsv_eso.node', 'controller': 'hsv_controller.node', 'plant': 'hsv_plant.node'}
+NODE_MODULES = {'recorder': 'hsv_bringup.recorder', 'reference': 'hsv_reference.node',
+                'eso': 'hsv_eso.node', 'controller': 'hsv_controller.node',
+                'plant': 'hsv_plant.node'}
 START_ORDER = ('recorder', 'reference', 'eso', 'controller', 'plant')
 STOP_WAIT_S = (5.0, 3.0)   # wall seconds after SIGINT, then after SIGTERM, before SIGKILL
 
 
-def _set_pdeathsig() -> None:
-    """Children get SIGTERM if this process dies without cleaning up (Linux)."""
-    try:
-        import ctypes
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
+@dataclasses.dataclass(frozen=True)
+class GraphOptions:
+    """How the node graph runs (everything beside the scenario and the controller)."""
+
+    watchdog_s: float = 5.0
+    clock_every: int = 1
+    record_topics: str = ''
+    record_exclude: str = ''
+    record_force: bool = False
+    compression: str = 'zstd'
+    real_time_factor: float = 0.0
+    controller_name: str = ''
+    live_view: bool = False
+    live_view_host: str = '127.0.0.1'
+    live_view_port: int = 8765
+    quiet: bool = False
 
 
-class NodeProcess:
-    """One node process with its output captured to a log file and a short tail in memory."""
-
-    def __init__(self, role: str, argv: list[str], env: dict[str, str], log_dir: Path) -> None:
-        self.role = role
-        self.log_path = log_dir / f'{role}.log'
-        self._log: IO[str] = open(self.log_path, 'w')
-        self.tail: collections.deque[str] = collections.deque(maxlen=40)
-        self.lines: 'collections.deque[str]' = collections.deque()
-        self.proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True, bufsize=1,
-                                     start_new_session=True, preexec_fn=_set_pdeathsig)
-        self._reader = threading.Thread(target=self._pump, daemon=True)
-        self._reader.start()
-
-    def _pump(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self._log.write(line)
-            self._log.flush()
-            self.tail.append(line.rstrip())
-            self.lines.append(line.rstrip())
-
-    def error_line(self) -> str:
-        """The node's own one-line error, else its last output line."""
-        for line in reversed(self.tail):
-            if ': error: ' in line:
-                return line
-        return self.tail[-1] if self.tail else '(no output)'
-
-    def signal(self, sig: int) -> None:
-        if self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, sig)
-            except ProcessLookupError:
-                pass
-
-    def finish(self) -> None:
-        self._reader.join(timeout=2.0)
-        self._log.close()
-
-
-def stop_all(procs: list[NodeProcess]) -> None:
-    """SIGINT → SIGTERM → SIGKILL with a few seconds each; no process outlives the run."""
-    for sig, wait_s in ((signal.SIGINT, STOP_WAIT_S[0]), (signal.SIGTERM, STOP_WAIT_S[1]),
-                        (signal.SIGKILL, 2.0)):
-        alive = [p for p in procs if p.proc.poll() is None]
-        if not alive:
-            break
-        for p in alive:
-            p.signal(sig)
-        deadline = time.monotonic() + wait_s
-        for p in alive:
-            try:
-                p.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-    for p in procs:
-        p.signal(signal.SIGKILL)   # whole process group, in case a node left children
-        p.finish()
-
-
-def params_file(scenario: Scenario, controller: str, run_dir: Path, watchdog_s: float) -> Path:
-    """Write the ROS parameter file of every node (``/<node>: ros__parameters: ...``)."""
-    cfgs = node_configs(scenario, controller)
-    law = 'none' if cfgs.controller is None else ControllerCore(cfgs.controller).describe()
-    recorder = RecorderConfig(
+def recorder_config(scenario: Scenario, controller: str, cfgs: NodeConfigs, run_dir: Path,
+                    opts: GraphOptions) -> RecorderConfig:
+    law = 'none' if cfgs.controller is None else __import__(
+        'hsv_controller.core', fromlist=['describe_law']).describe_law(cfgs.controller)
+    info = run_info(scenario, controller, 'node graph', law, cfgs.initial_pitch_rad)
+    if opts.controller_name:
+        info['controller_name'] = opts.controller_name
+    return RecorderConfig(
         bag_path=str(run_dir / 'bag'), sample_rate_hz=scenario.sample_rate_hz,
         duration_s=scenario.duration_s, expect_internals=cfgs.controller is not None,
-        watchdog_s=watchdog_s, scenario_yaml=scenario.to_yaml(),
-        run_yaml=yaml.safe_dump(run_info(scenario, controller, 'node graph', law),
-                                sort_keys=False))
-    nodes: dict[str, Any] = {'recorder': recorder, 'reference': cfgs.reference,
-                             'eso': cfgs.eso, 'plant': cfgs.plant}
+        clock_every=opts.clock_every, record_topics=opts.record_topics,
+        record_exclude=opts.record_exclude, record_force=opts.record_force,
+        compression=opts.compression, controller_name=opts.controller_name,
+        watchdog_s=opts.watchdog_s, scenario_yaml=scenario.to_yaml(),
+        run_yaml=yaml.safe_dump(info, sort_keys=False), live_view=opts.live_view,
+        live_view_host=opts.live_view_host, live_view_port=opts.live_view_port)
+
+
+def node_parameters(scenario: Scenario, controller: str, run_dir: Path,
+                    opts: GraphOptions = GraphOptions()) -> dict[str, Any]:
+    """Every node's configuration of the run (validated: raises ConfigError)."""
+    cfgs = node_configs(scenario, controller)
+    plant = dataclasses.replace(cfgs.plant, clock_every=opts.clock_every,
+                                real_time_factor=opts.real_time_factor)
+    nodes: dict[str, Any] = {'recorder': recorder_config(scenario, controller, cfgs, run_dir,
+                                                         opts),
+                             'reference': cfgs.reference, 'eso': cfgs.eso, 'plant': plant}
     if cfgs.controller is not None:
         nodes['controller'] = cfgs.controller
+    return nodes
+
+
+def params_file(nodes: dict[str, Any], run_dir: Path) -> Path:
+    """Write the ROS parameter file of every node (``/<node>: ros__parameters: ...``)."""
     doc = {f'/{role}': {'ros__parameters': {'use_sim_time': True, **flatten(cfg)}}
            for role, cfg in nodes.items()}
     path = run_dir / 'params.yaml'
@@ -138,110 +108,301 @@ class Interrupted(Exception):
     pass
 
 
-def run(scenario: Scenario, controller: str, run_dir: Path, domain_id: int,
-        watchdog_s: float = 5.0, quiet: bool = False) -> int:
-    params = params_file(scenario, controller, run_dir, watchdog_s)
-    env = ros_environment(domain_id)
-    log_dir = run_dir / 'logs'
-    log_dir.mkdir(exist_ok=True)
-    roles = [r for r in START_ORDER if r != 'controller' or controller != 'none']
-    procs: list[NodeProcess] = []
+def _node_target(role: str, params: Path):  # noqa: ANN202
+    """What a forked child runs: the node's process main with the run's parameter file."""
+    import importlib
 
-    def on_signal(signum: int, _frame: Any) -> None:
-        raise Interrupted(signal.Signals(signum).name)
+    module = importlib.import_module(NODE_MODULES[role])
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
-    start = time.monotonic()
-    code = 1
-    sim_t = 0.0
-    loop_wall_s = math.nan
-    try:
-        for role in roles:
-            argv = [sys.executable, '-m', MODULES[role], '--ros-args', '-r', f'__node:={role}',
-                    '--params-file', str(params)]
-            procs.append(NodeProcess(role, argv, env, log_dir))
-        recorder = procs[0]
-        if not quiet:
-            print(f'hsv-run: {len(procs)} nodes in ROS domain {domain_id} '
-                  f"({', '.join(roles)}); logs in {log_dir}", file=sys.stderr, flush=True)
-        if controller == 'none':
-            print(f'hsv-run: waiting for your controller (role "controller") in ROS domain '
-                  f'{domain_id}: start it with ROS_DOMAIN_ID={domain_id} and '
-                  'scripts/ros_env.sh sourced (see README)', file=sys.stderr, flush=True)
+    def target() -> int:
+        return module.main(['hsv', '--ros-args', '-r', f'__node:={role}',
+                            '--params-file', str(params)])
+    return target
+
+
+def warm_kernels(nodes: dict[str, Any]) -> None:
+    """Load every compiled kernel a node calls into this process before forking (each child
+    then starts with them in memory): one step of each core from the run's configurations."""
+    from hsv_controller.core import ControllerCore
+    from hsv_eso.core import EsoCore
+    from hsv_plant.core import PlantCore
+    from hsv_plant.kernels import validity_mask
+    from hsv_reference.core import ReferenceCore
+
+    plant = PlantCore(nodes['plant'])
+    s = plant.outputs()
+    plant.apply(s.fin_applied_rad)
+    ReferenceCore(nodes['reference']).on_sample(0)
+    eso = EsoCore(nodes['eso'])
+    eso.on_sample(0, s.pitch_rad, 0.0, s.fin_applied_rad, s.dynamic_pressure_pa)
+    e = eso.on_sample(plant.period_ns, s.pitch_rad, 0.0, s.fin_applied_rad,
+                      s.dynamic_pressure_pa)
+    if 'controller' in nodes:
+        ControllerCore(nodes['controller']).on_sample(0, s.pitch_rad, 0.0, 0.0, s.pitch_rad,
+                                                      0.0, *e)
+    validity_mask(0.0, 15.0, 33528.0, (-1.0, 1.0, 12.0, 17.0, 28e3, 42e3))
+
+
+class GraphRun:
+    """One node-graph run: start, watch, stop, report what the bag holds."""
+
+    def __init__(self, scenario: Scenario, controller: str, run_dir: Path, domain_id: int,
+                 opts: GraphOptions) -> None:
+        self.scenario, self.controller, self.run_dir = scenario, controller, run_dir
+        self.domain_id, self.opts = domain_id, opts
+        self.nodes = node_parameters(scenario, controller, run_dir, opts)
+        self.params = params_file(self.nodes, run_dir)
+        self.sim_t = 0.0
+        self.loop_wall_s = math.nan
+        self.start = time.monotonic()
+
+    def say(self, text: str, always: bool = False) -> None:
+        if always or not self.opts.quiet:
+            print(f'hsv-run: {text}', file=sys.stderr, flush=True)
+
+    def run(self) -> int:
+        from hsv_msgs_py.supervisor import Supervisor
+
+        roles = [r for r in START_ORDER if r in self.nodes]
+        targets = {r: _node_target(r, self.params) for r in roles}   # imports rclpy, nodes
+        warm_kernels(self.nodes)
+
+        def on_signal(signum: int, _frame: Any) -> None:
+            raise Interrupted(signal.Signals(signum).name)
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        sup = Supervisor(self.domain_id, log_dir=self.run_dir / 'logs')
+        (self.run_dir / 'logs').mkdir(exist_ok=True)
+        code = 1
+        try:
+            try:
+                for role in roles:
+                    sup.start_forked(role, targets[role])
+                self.say(f'{len(roles)} nodes in ROS domain {self.domain_id} '
+                         f'({", ".join(roles)}); logs in {self.run_dir / "logs"}')
+                if self.controller == 'none':
+                    self.say(f'waiting for your controller (role "controller") in ROS domain '
+                             f'{self.domain_id}: start it with ROS_DOMAIN_ID={self.domain_id} '
+                             'and scripts/ros_env.sh sourced (see README)', always=True)
+                code = self.watch(sup)
+            except Interrupted as exc:
+                self.say(f'{exc}: stopping all nodes', always=True)
+                code = 130
+            finally:
+                ignore_stop_signals()    # stopping escalates by itself; a second Ctrl-C must
+                sup.shutdown(*STOP_WAIT_S)   # not interrupt it or the results below
+                self.log_problems(sup)
+                sup.close()
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+        return self.finish(code)
+
+    def watch(self, sup: Any) -> int:
+        recorder = sup.processes['recorder']
+        seen = 0
         while True:
-            rc = recorder.proc.poll()
+            rc = recorder.returncode
             if rc is not None:
-                recorder._reader.join(timeout=2.0)   # read its last lines too
-            while recorder.lines:
-                line = recorder.lines.popleft()
-                if line.startswith('run complete'):
-                    loop_wall_s = float(line.split('loop_wall_s=')[1])
-                elif line.startswith('progress t_s='):
-                    sim_t = float(line.split()[1].split('=')[1])
-                    wall = time.monotonic() - start
-                    if not quiet:
-                        print(f'  t = {sim_t:7.2f} / {scenario.duration_s:g} s   real-time '
-                              f'factor {sim_t / wall if wall > 0 else math.inf:6.1f}',
-                              file=sys.stderr, flush=True)
+                recorder.finish()          # read its last status lines too
+            for rec in recorder.status[seen:]:
+                self.on_status(rec)
+            seen = len(recorder.status)
             if rc is not None:
                 if rc == 0:
-                    code = 0
-                else:
-                    print(f'hsv-run: error: {recorder.error_line()}', file=sys.stderr)
-                break
-            failed = [p for p in procs[1:] if p.proc.poll() is not None]
+                    return 0
+                self.say('error: ' + self.node_failure(recorder), always=True)
+                return 1
+            failed = [p for p in sup.processes.values() if p is not recorder
+                      and p.returncode is not None]
             if failed:
-                p = failed[0]
-                print(f'hsv-run: error: {p.role} node exited with code {p.proc.returncode} at '
-                      f't = {sim_t:.2f} s: {p.error_line()}', file=sys.stderr)
-                break
+                self.say('error: ' + self.node_failure(failed[0]), always=True)
+                return 1
             time.sleep(0.05)
-    except Interrupted as exc:
-        print(f'hsv-run: {exc}: stopping all nodes', file=sys.stderr)
-        code = 130
-    finally:
-        ignore_stop_signals()   # stop_all escalates by itself; a second Ctrl-C must not
-        stop_all(procs)         # interrupt it or the results below
-    wall = time.monotonic() - start
-    bag = run_dir / 'bag'
-    if code == 0:
-        print(f'node graph: {scenario.duration_s:g} s simulated in {wall:.2f} s (real-time '
-              f'factor {scenario.duration_s / wall:.1f}; the loop alone {loop_wall_s:.2f} s, '
-              f'real-time factor {scenario.duration_s / loop_wall_s:.1f}, '
-              f'{1e6 * loop_wall_s / (scenario.duration_s * scenario.sample_rate_hz):.0f} µs '
-              'a step)', file=sys.stderr)
-        print(report(run_dir, bag))
-    elif bag.exists():
-        print(f'hsv-run: bag closed (readable, up to t = {sim_t:.2f} s): {bag}',
-              file=sys.stderr)
-    return code
+
+    def on_status(self, rec: dict[str, Any]) -> None:
+        kind = rec['kind']
+        if kind == 'progress':
+            self.sim_t = float(rec['t_s'])
+            wall = time.monotonic() - self.start
+            self.say(f't = {self.sim_t:7.2f} / {self.scenario.duration_s:g} s   real-time factor '
+                     f'{self.sim_t / wall if wall > 0 else math.inf:6.1f}'
+                     + (f' (asked {self.opts.real_time_factor:g})'
+                        if self.opts.real_time_factor else ''))
+        elif kind == 'warning':
+            self.say(f'warning: {rec["text"]}', always=True)
+        elif kind == 'complete':
+            self.loop_wall_s = float(rec['loop_wall_s'])
+            self.sim_t = float(rec['t_s'])
+        elif kind == 'live_view':
+            self.say(f'live view: {rec["url"]} (Foxglove: open a connection to it; layout '
+                     'hsv_bringup/foxglove/hsv_layout.json)', always=True)
+
+    def node_failure(self, proc: Any) -> str:
+        """'<role> node killed by SIGKILL (last recorded sample t = 6.85 s)' and its own error."""
+        from hsv_msgs_py.supervisor import describe_exit
+
+        own = proc.error_line()
+        where = f'last recorded sample t = {self.sim_t:.2f} s'
+        text = f'{proc.name} node {describe_exit(proc.returncode)} ({where})'
+        return text + (f': {own}' if own else '')
+
+    def log_problems(self, sup: Any) -> None:
+        for p in sup.processes.values():
+            if p.log_error:
+                self.say(f'note: {p.log_error}', always=True)
+
+    def finish(self, code: int) -> int:
+        from hsv_bag.rosbag2 import BagError
+        from hsv_bringup.results import report
+
+        bag = self.run_dir / 'bag'
+        state = bag_state(bag)
+        if code != 0 or state['error']:
+            self.say(state['text'], always=True)
+            return code if code != 0 else 1
+        wall = time.monotonic() - self.start
+        d = self.scenario.duration_s
+        steps = d * self.scenario.sample_rate_hz
+        self.say(f'node graph: {d:g} s simulated in {wall:.2f} s (real-time factor {d / wall:.1f}; '
+                 f'the loop alone {self.loop_wall_s:.2f} s, real-time factor '
+                 f'{d / self.loop_wall_s:.1f}, {1e6 * self.loop_wall_s / steps:.0f} µs a step)',
+                 always=True)
+        try:
+            from hsv_bag.runbag import load_run
+            from hsv_bringup.results import MissingTopics, metrics_of, run_info_of
+            run = load_run(bag)
+            info = run_info_of(run)
+            print(report(self.run_dir, run, info, metrics_of(run), bag))
+        except (BagError, MissingTopics) as exc:
+            self.say(f'no metrics: {exc}', always=True)
+        return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def bag_state(bag: Path) -> dict[str, Any]:
+    """What is on disk: read the bag back and say exactly what it holds."""
+    from hsv_bag import mcap
+    from hsv_bag.rosbag2 import BagError, open_bag, resolve_bag
+
+    if not bag.exists():
+        return {'error': True, 'text': f'no bag was written ({bag} does not exist: the recorder '
+                                       'had not opened it)'}
+    try:
+        b = open_bag(resolve_bag(bag))
+        c = b.reader.contents
+        last = f'up to t = {c.end_ns / T.NS_PER_S:.2f} s' if c.message_count else 'empty'
+        return {'error': False, 'text': f'bag closed (readable, {last}, {c.message_count} '
+                                        f'messages): {bag}'}
+    except BagError as exc:
+        try:
+            found = mcap.scan(bag / 'bag.mcap')
+            n = len(found.chunks)
+            t = max((end for _r, _s, end in found.chunks), default=None)
+            left = (f'{n} complete chunks up to t = {t / T.NS_PER_S:.2f} s are on disk'
+                    if n else 'no complete chunk is on disk')
+        except (mcap.McapError, OSError):
+            left = 'its data cannot be read'
+        return {'error': True, 'text': f'the bag {bag} is not readable ({exc}); {left}; '
+                                       f'rebuild it with: scripts/recover.sh {bag}'}
+
+
+def build_run_parser() -> argparse.ArgumentParser:
     ap = build_parser('hsv-run')
     ap.description = __doc__.split('\n\n')[0]
     ap.add_argument('--domain-id', type=int, default=None,
-                    help='ROS_DOMAIN_ID (default: a free one, reserved for this run)')
+                    help=f'ROS_DOMAIN_ID ({DOMAIN_ID_ALLOWED}; default: a free one, reserved '
+                         'for this run)')
     ap.add_argument('--watchdog', type=float, default=5.0, metavar='S',
                     help='wall seconds without loop data that end the run as failed')
-    args = ap.parse_args(argv)
+    ap.add_argument('--clock-rate', type=float, default=None, metavar='HZ',
+                    help='publish /clock at this rate (a divisor of the sample rate; default: '
+                         'every sample)')
+    ap.add_argument('--record-topics', default='', metavar='T[,T]',
+                    help='record only these topics (as ros2 bag record --topics)')
+    ap.add_argument('--record-exclude', default='', metavar='T[,T]',
+                    help='record every topic but these (as ros2 bag record --exclude)')
+    ap.add_argument('--record-force', action='store_true',
+                    help='allow leaving out topics the tools need')
+    ap.add_argument('--compression', default='zstd', choices=('zstd', 'none'),
+                    help='MCAP chunk compression of the bag (default zstd)')
+    ap.add_argument('--real-time-factor', type=float, default=0.0, metavar='X',
+                    help='pace the run on the wall clock: 1 = real time (default 0: as fast '
+                         'as possible)')
+    ap.add_argument('--controller-name', default='', metavar='NAME',
+                    help="with --controller none: your controller's name in the run record "
+                         '(default: its node name)')
+    ap.add_argument('--live-view', action='store_true',
+                    help='serve the run live over the Foxglove WebSocket protocol')
+    ap.add_argument('--live-view-host', default='127.0.0.1', metavar='ADDR',
+                    help='address the live view listens on (default 127.0.0.1)')
+    ap.add_argument('--live-view-port', type=int, default=8765, metavar='PORT',
+                    help='port of the live view (default 8765; 0: any free port)')
+    ap.add_argument('--plot', action='store_true',
+                    help='also write the figures of compare.sh for this run into its directory')
+    return ap
+
+
+def clock_every(rate_hz: float | None, sample_rate_hz: float) -> int:
+    """Samples per /clock tick for ``--clock-rate``; one-line ConfigError if not a divisor."""
+    if rate_hz is None:
+        return 1
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise ConfigError(f'--clock-rate {rate_hz:g} is not allowed: give a positive rate in Hz '
+                          f'that divides the sample rate {sample_rate_hz:g} Hz')
+    n = sample_rate_hz / rate_hz
+    if abs(n - round(n)) > 1e-9 or round(n) < 1:
+        raise ConfigError(f'--clock-rate {rate_hz:g} Hz is not allowed: it must divide the '
+                          f'sample rate {sample_rate_hz:g} Hz (e.g. '
+                          f'{", ".join(f"{sample_rate_hz / d:g}" for d in (1, 2, 10))})')
+    return int(round(n))
+
+
+def options_of(args: argparse.Namespace, scenario: Scenario) -> GraphOptions:
+    if not 0.1 <= args.watchdog <= 3600:
+        raise ConfigError(f'--watchdog {args.watchdog:g} is not allowed: allowed 0.1..3600 s')
+    if not (math.isfinite(args.real_time_factor) and 0 <= args.real_time_factor <= 1e6):
+        raise ConfigError(f'--real-time-factor {args.real_time_factor:g} is not allowed: '
+                          'allowed 0 (as fast as possible) or a factor up to 1e6')
+    if not 0 <= args.live_view_port <= 65535:
+        raise ConfigError(f'--live-view-port {args.live_view_port} is not allowed: allowed '
+                          '0..65535')
+    if args.controller_name and args.controller != 'none':
+        raise ConfigError('--controller-name is only for --controller none (your own node)')
+    return GraphOptions(
+        watchdog_s=args.watchdog, clock_every=clock_every(args.clock_rate,
+                                                          scenario.sample_rate_hz),
+        record_topics=args.record_topics, record_exclude=args.record_exclude,
+        record_force=args.record_force, compression=args.compression,
+        real_time_factor=args.real_time_factor, controller_name=args.controller_name,
+        live_view=args.live_view, live_view_host=args.live_view_host,
+        live_view_port=args.live_view_port, quiet=args.quiet)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_run_parser().parse_args(argv)
     try:
         if args.controller not in CONTROLLERS:
             raise ConfigError(f'--controller {args.controller!r} is not allowed: allowed '
                               + ', '.join(CONTROLLERS))
         scenario = load_scenario(args.scenario, overrides(args))
-        if args.domain_id is not None and not 0 <= args.domain_id <= 101:
-            raise ConfigError(f'--domain-id {args.domain_id} is not allowed: allowed 0..101')
-        if not 0.1 <= args.watchdog <= 3600:
-            raise ConfigError(f'--watchdog {args.watchdog:g} is not allowed: allowed 0.1..3600 s')
-        run_dir = new_run_dir(args.out, scenario.name, args.controller, 'graph')
-    except (ConfigError, BagError, ValueError) as exc:
+        opts = options_of(args, scenario)
+        if args.domain_id is not None:
+            check_domain_id(args.domain_id, '--domain-id')
+        node_parameters(scenario, args.controller, Path('runs') / 'check', opts)  # all checks
+        run_dir = prepare_run_dir(args.out, scenario.name, args.controller, 'graph')
+    except (ConfigError, RunDirError, ValueError, OSError) as exc:
         print(f'hsv-run: error: {exc}', file=sys.stderr)
         return 2
+    from hsv_msgs_py.rosenv import allocate_domain_id
+
     domain = args.domain_id if args.domain_id is not None else allocate_domain_id()
-    (run_dir / 'scenario.yaml').write_text(scenario.to_yaml())
-    return run(scenario, args.controller, run_dir, domain, args.watchdog, args.quiet)
+    write_run_files(run_dir, scenario)
+    code = GraphRun(scenario, args.controller, run_dir, domain, opts).run()
+    if code == 0 and args.plot:
+        from hsv_bringup.figures import plot_run_dir
+        for path in plot_run_dir(run_dir):
+            print(f'hsv-run: figure {path}', file=sys.stderr)
+    return code
 
 
 if __name__ == '__main__':

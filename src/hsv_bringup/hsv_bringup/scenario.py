@@ -9,6 +9,7 @@ observer, ...), the same for the offline runner and for the node graph.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from importlib import resources
 from pathlib import Path
@@ -27,7 +28,7 @@ from hsv_plant.core import PlantNodeConfig
 from hsv_plant.dynamics import PlantConfig
 from hsv_plant.schedule import DesignConfig, DesignSchedule
 from hsv_plant.simulator import InitialCondition
-from hsv_plant.trim import trim
+from hsv_plant.trim import TrimPoint, trim
 from hsv_reference.core import ReferenceNodeConfig
 from hsv_reference.profiles import ReferenceConfig, make_profile
 
@@ -105,12 +106,29 @@ def _set(data: dict[str, Any], key: str, value: Any) -> None:
     node[leaf] = value
 
 
+_DESIGN_FROM_INITIAL = ('altitude_m', 'speed_mps', 'flight_path_deg')
+
+
+def _design_defaults_from_initial(data: dict[str, Any]) -> None:
+    """The nominal trajectory of the design starts at the initial condition unless the
+    scenario says otherwise (``design.altitude_m`` ...); the resolved scenario shows both."""
+    initial = data.get('initial')
+    design = data.get('design')
+    if not isinstance(initial, dict) or (design is not None and not isinstance(design, dict)):
+        return                                 # from_mapping reports the malformed section
+    design = data.setdefault('design', {})
+    for key in _DESIGN_FROM_INITIAL:
+        if key not in design and key in initial:
+            design[key] = initial[key]
+
+
 def load_scenario(name_or_path: str, overrides: Iterable[str] = ()) -> Scenario:
     """A scenario by shipped name or path, with ``key=value`` overrides applied."""
     data, where = _read_yaml(name_or_path)
     for text in overrides:
         key, value = parse_override(text)
         _set(data, key, value)
+    _design_defaults_from_initial(data)
     try:
         return from_mapping(Scenario, data)
     except ConfigError as exc:
@@ -127,16 +145,33 @@ class NodeConfigs:
     controller: ControllerNodeConfig | None
     initial_pitch_rad: float
     schedule: DesignSchedule
+    trim_point: TrimPoint | None          # the plant's own trim (None: untrimmed start)
 
 
-def initial_pitch_rad(s: Scenario) -> float:
-    """φ0: the plant's initial pitch (its own trim for its mass and inertia when trimmed)."""
+def plant_trim(s: Scenario) -> TrimPoint | None:
+    """The plant's trim for its own mass and inertia (None when the start is not trimmed)."""
     ic = s.initial
     if not ic.trim:
-        return ic.flight_path_rad + ic.alpha_rad
-    tp = trim(ic.altitude_m, ic.speed_mps, ic.flight_path_rad, earth=s.plant.earth,
-              mass_scale=s.plant.mass_scale, inertia_scale=s.plant.inertia_scale)
+        return None
+    return trim(ic.altitude_m, ic.speed_mps, ic.flight_path_rad, earth=s.plant.earth,
+                mass_scale=s.plant.mass_scale, inertia_scale=s.plant.inertia_scale)
+
+
+def initial_pitch_rad(s: Scenario, tp: TrimPoint | None = None) -> float:
+    """φ0: the plant's initial pitch (its own trim for its mass and inertia when trimmed)."""
+    tp = tp if tp is not None else plant_trim(s)
+    if tp is None:
+        return s.initial.flight_path_rad + s.initial.alpha_rad
     return tp.pitch_rad
+
+
+@functools.lru_cache(maxsize=32)
+def design_schedule(design: DesignConfig, reference: ReferenceConfig,
+                    earth: str) -> DesignSchedule:
+    """The design schedule of the nominal vehicle (cached: a campaign's runs share it)."""
+    nominal = DesignSchedule.nominal_trim(design, earth)
+    profile = make_profile(reference, nominal.pitch_rad)
+    return DesignSchedule(design, lambda t: profile.sample(t).phi_rad, earth=earth)
 
 
 def node_configs(s: Scenario, controller: str) -> NodeConfigs:
@@ -144,11 +179,10 @@ def node_configs(s: Scenario, controller: str) -> NodeConfigs:
     if controller not in CONTROLLERS:
         raise ConfigError(f'controller {controller!r} is not allowed: allowed '
                           + ', '.join(CONTROLLERS))
-    phi0 = initial_pitch_rad(s)
-    profile = make_profile(s.reference, phi0)
-    schedule = DesignSchedule(s.design, s.initial, lambda t: profile.sample(t).phi_rad,
-                              earth=s.plant.earth, duration_s=s.duration_s)
-    b0 = schedule.b0_schedule()
+    tp = plant_trim(s)
+    phi0 = initial_pitch_rad(s, tp)
+    schedule = design_schedule(s.design, s.reference, s.plant.earth)
+    b0 = schedule.b0_config()
     # With controller 'none' the user's controller announces the role 'controller' itself.
     plant = PlantNodeConfig(sample_rate_hz=s.sample_rate_hz, duration_s=s.duration_s,
                             initial=s.initial, plant=s.plant, b0=b0)
@@ -161,14 +195,17 @@ def node_configs(s: Scenario, controller: str) -> NodeConfigs:
                                                      reference=s.reference,
                                                      initial_pitch_rad=phi0),
                        eso=EsoNodeConfig(sample_rate_hz=s.sample_rate_hz, eso=s.eso, b0=b0),
-                       controller=ctrl, initial_pitch_rad=phi0, schedule=schedule)
+                       controller=ctrl, initial_pitch_rad=phi0, schedule=schedule,
+                       trim_point=tp)
 
 
-def run_info(s: Scenario, controller: str, source: str, describe: str) -> dict[str, Any]:
+def run_info(s: Scenario, controller: str, source: str, describe: str,
+             initial_pitch: float | None = None) -> dict[str, Any]:
     """The run description stored with every bag (YAML in custom_data)."""
+    phi0 = initial_pitch if initial_pitch is not None else initial_pitch_rad(s)
     return {'scenario': s.name, 'controller': controller, 'law': describe, 'source': source,
             'duration_s': s.duration_s, 'sample_rate_hz': s.sample_rate_hz,
             'fin_limit_deg': s.plant.fin_limit_deg,
             'disturbance_amplitude_nm': s.plant.disturbance_amplitude_nm,
             'mass_scale': s.plant.mass_scale, 'inertia_scale': s.plant.inertia_scale,
-            'initial_pitch_deg': math.degrees(initial_pitch_rad(s))}
+            'initial_pitch_deg': math.degrees(phi0)}

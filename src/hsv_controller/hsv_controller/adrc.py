@@ -19,13 +19,19 @@ caller); f̂ = x̂3 of the ESO (15). The gains come from a :class:`~hsv_controll
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+import functools
 
 from hsv_msgs_py.config import ConfigError, param, validate
+from hsv_msgs_py.kernels import as_float_array
 
+from hsv_controller import kernels as K
 from hsv_controller.gains import SHIPPED_TABLES, GainTable, load_gain_table
+from hsv_controller.kernels import AdrcOutput, AdrcParams
 
-__all__ = ['AdrcConfig', 'AdrcOutput', 'adrc_command', 'adrc_law', 'load_adrc_gains']
+__all__ = ['AdrcConfig', 'AdrcOutput', 'AdrcParams', 'compile_adrc', 'adrc_command',
+           'load_adrc_gains']
+
+_FORMS = {'standard': K.ADRC_STANDARD, 'printed': K.ADRC_PRINTED}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,7 +40,7 @@ class AdrcConfig:
 
     form: str = param('standard', doc="'standard': (kp e + kd e_dot - f_hat)/b0; 'printed': "
                       'kp e + kd e_dot - f_hat as eq. (36) is printed',
-                      choices=('standard', 'printed'))
+                      choices=tuple(_FORMS))
     gains: str = param('paper', doc="gain table: 'paper' (Table 1), 'tuned' (GA on our model) "
                        'or a path to a YAML gain table (.yaml/.yml)')
     feedback: str = param('measured', doc="states feeding e, e_dot: 'measured' pitch and rate "
@@ -49,42 +55,30 @@ class AdrcConfig:
                               + ' or a path ending in .yaml/.yml')
 
 
-class AdrcOutput(NamedTuple):
-    """One evaluation of eq. (36). ``fin_cmd_rad`` is unsaturated δz."""
-
-    fin_cmd_rad: float   # δz before the ±limit
-    e_rad: float         # φr − x1
-    e_dot_radps: float   # φ̇r − x2
-    kp: float            # scheduled gain at t
-    kd: float            # scheduled gain at t
-
-
 def load_adrc_gains(cfg: AdrcConfig) -> GainTable:
     """The gain table named by ``cfg.gains``."""
     return load_gain_table(cfg.gains)
 
 
-def adrc_law(form: str, kp: float, kd: float, e: float, e_dot: float, f_hat: float,
-             b0: float) -> float:
-    """δz of eq. (36): 'standard' (kp e + kd ė − f̂)/b0 or 'printed' kp e + kd ė − f̂."""
-    if form == 'standard':
-        return (kp * e + kd * e_dot - f_hat) / b0
-    return kp * e + kd * e_dot - f_hat
+def compile_adrc(form: str, table: GainTable) -> AdrcParams:
+    """The kernels' parameters: the form and the gain table as arrays."""
+    if form not in _FORMS:
+        raise ConfigError(f'ADRC form {form!r} is not allowed: allowed one of '
+                          + ', '.join(repr(f) for f in _FORMS))
+    return AdrcParams(_FORMS[form], as_float_array(table.times_s), as_float_array(table.kp),
+                      as_float_array(table.kd))
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled(form: str, table: GainTable) -> AdrcParams:
+    return compile_adrc(form, table)
 
 
 def adrc_command(cfg_form: str | AdrcConfig, table: GainTable, t_s: float, phi_r: float,
                  phi_r_dot: float, x1: float, x2: float, f_hat: float,
                  b0: float) -> AdrcOutput:
-    """Scheduled ADRC command at time ``t_s`` (gains from ``table.at(t_s)``), eq. (36).
-
-    ``cfg_form`` is the form string or an :class:`AdrcConfig`. Angles rad, rates rad/s, f_hat
-    rad/s², b0 = a4 [1/s²]. Positive e (reference above pitch) gives a nose-up command.
-    """
+    """Scheduled ADRC command at time ``t_s``, eq. (36) (the kernel
+    :func:`hsv_controller.kernels.adrc_command`). ``cfg_form`` is the form or an AdrcConfig."""
     form = cfg_form if isinstance(cfg_form, str) else cfg_form.form
-    if form != 'standard' and form != 'printed':
-        raise ConfigError(f'ADRC form {form!r} is not allowed: allowed one of '
-                          "'standard', 'printed'")
-    kp, kd = table.at(t_s)
-    e = phi_r - x1
-    e_dot = phi_r_dot - x2
-    return AdrcOutput(adrc_law(form, kp, kd, e, e_dot, f_hat, b0), e, e_dot, kp, kd)
+    return K.adrc_command(_compiled(form, table), float(t_s), float(phi_r), float(phi_r_dot),
+                          float(x1), float(x2), float(f_hat), float(b0))

@@ -11,7 +11,10 @@ Symbols (the paper's, kept inside the kernels below):
 * control (25): ``δz = (c/a4) γ̂ (χ̇1 − f̂ + η̂) e2 + (c2/a4) e2``;
 * update laws (26): ``η̂̇ = λ1 c e2²``, ``γ̂̇ = λ2 c e2² γ̂³ (ϑ + η̂)`` with ``ϑ = |χ̇1 − f̂|``.
 
-Two decisions the text forces (see shared/reference/control-notes.md):
+The equations are the kernels of :mod:`hsv_controller.kernels`; this module holds the
+validated configuration and the Python face.
+
+Two decisions the text forces (docs/control.md, "Adaptive backstepping"):
 
 1. **Law.** (25) as printed multiplies γ̂ by ``(χ̇1 − f̂ + η̂)``; the proof (28)-(30) and the
    update law (26) use ``ϑ = |χ̇1 − f̂|``. ``law='printed'`` (default) runs (25) as printed;
@@ -48,13 +51,17 @@ forward Euler of (26) (for comparison with naive implementations; it lags the tr
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+import functools
 import math
 
 from hsv_msgs_py.config import ConfigError, param, validate
 
-__all__ = ['BacksteppingConfig', 'BacksteppingState', 'BacksteppingOutput', 'backstepping_init',
-           'backstepping_command', 'backstepping_update', 'gamma_escape_time_s']
+from hsv_controller import kernels as K
+from hsv_controller.kernels import BacksteppingOutput, BacksteppingParams, BacksteppingState
+
+__all__ = ['BacksteppingConfig', 'BacksteppingState', 'BacksteppingOutput', 'BacksteppingParams',
+           'compile_backstepping', 'backstepping_init', 'backstepping_command',
+           'backstepping_update', 'gamma_escape_time_s']
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,87 +114,35 @@ class BacksteppingConfig:
                               f'{self.eta_hat_max!r}')
 
 
-class BacksteppingState(NamedTuple):
-    """Adaptive estimates: eta_hat [rad/s²] (bound of |f̂ − f|) and gamma_hat [-] (≈ 1/γ).
-
-    Per-sample records are immutable NamedTuples rather than frozen dataclasses: they are built
-    every sample and construct 3x faster (0.8 µs vs 2.7 µs for eight fields).
-    """
-
-    eta_hat: float
-    gamma_hat: float
-
-
-class BacksteppingOutput(NamedTuple):
-    """One evaluation of eqs. (21)-(25). ``fin_cmd_rad`` is unsaturated δz."""
-
-    fin_cmd_rad: float       # δz, eq. (25), before the ±limit
-    e1_rad: float            # φr − x1, eq. (21)
-    e2_radps: float          # χ1 − x2, eq. (22)
-    chi1_radps: float        # virtual control χ1, eq. (21)
-    chi1_dot_radps2: float   # χ̇1, eq. (24)
-    vartheta_radps2: float   # ϑ = |χ̇1 − f̂|, used by the update law (26)
-    adaptive_rad: float      # (c/a4) γ̂ (· + η̂) e2 part of δz
-    linear_rad: float        # (c2/a4) e2 part of δz
+@functools.lru_cache(maxsize=64)
+def compile_backstepping(cfg: BacksteppingConfig, sample_time_s: float) -> BacksteppingParams:
+    """The kernels' parameters of ``cfg`` at sample time T."""
+    return BacksteppingParams(
+        float(cfg.c1), float(cfg.c2), float(cfg.c), float(cfg.lambda1), float(cfg.lambda2),
+        K.LAW_PRINTED if cfg.law == 'printed' else K.LAW_PROOF, bool(cfg.projection),
+        float(cfg.gamma_hat_min), float(cfg.gamma_hat_max), float(cfg.eta_hat_max),
+        K.UPDATE_EXACT if cfg.integrator == 'exact' else K.UPDATE_EULER, float(sample_time_s))
 
 
 def backstepping_init(cfg: BacksteppingConfig) -> BacksteppingState:
     """Initial estimates η̂(0), γ̂(0) (paper: 0.1, 0.1)."""
-    return BacksteppingState(eta_hat=cfg.eta_hat0, gamma_hat=cfg.gamma_hat0)
+    return BacksteppingState(eta_hat=float(cfg.eta_hat0), gamma_hat=float(cfg.gamma_hat0))
 
 
 def backstepping_command(cfg: BacksteppingConfig, state: BacksteppingState, phi_r: float,
                          phi_r_dot: float, phi_r_ddot: float, x1: float, x2: float,
                          f_hat: float, b0: float) -> BacksteppingOutput:
-    """Fin command δz of eq. (25) (or its 'proof' variant) with errors (21)-(24).
-
-    Angles in rad, rates in rad/s, ``phi_r_ddot`` and ``f_hat`` in rad/s², ``b0`` = a4 [1/s²].
-    Positive e1 (reference above pitch) gives a positive (nose-up) command.
-    """
-    c1 = cfg.c1
-    e1 = phi_r - x1                                   # (21)
-    chi1 = c1 * e1 + phi_r_dot                        # (21)
-    e2 = chi1 - x2                                    # (22)
-    chi1_dot = -c1 * c1 * e1 + c1 * e2 + phi_r_ddot   # (24)
-    d = chi1_dot - f_hat
-    vartheta = abs(d)
-    factor = d if cfg.law == 'printed' else vartheta
-    adaptive = cfg.c / b0 * state.gamma_hat * (factor + state.eta_hat) * e2   # (25)
-    linear = cfg.c2 / b0 * e2                                                 # (25)
-    return BacksteppingOutput(adaptive + linear, e1, e2, chi1, chi1_dot, vartheta, adaptive,
-                              linear)
+    """Fin command δz of eq. (25) (or its 'proof' variant) with errors (21)-(24); the kernel
+    :func:`hsv_controller.kernels.backstepping_command` (T is not used by the command)."""
+    return K.backstepping_command(compile_backstepping(cfg, 1.0), state, float(phi_r),
+                                  float(phi_r_dot), float(phi_r_ddot), float(x1), float(x2),
+                                  float(f_hat), float(b0))
 
 
 def backstepping_update(cfg: BacksteppingConfig, state: BacksteppingState,
                         out: BacksteppingOutput, sample_time_s: float) -> BacksteppingState:
-    """Advance η̂, γ̂ of eq. (26) over one sample with e2, ϑ of ``out`` held (see module doc)."""
-    ce22 = cfg.c * out.e2_radps * out.e2_radps
-    eta0 = state.eta_hat
-    gamma0 = state.gamma_hat
-    eta_rate = cfg.lambda1 * ce22                      # η̂̇ = λ1 c e2²  (26)
-    eta1 = eta0 + eta_rate * sample_time_s
-    if cfg.integrator == 'euler':
-        gamma1 = gamma0 + sample_time_s * cfg.lambda2 * ce22 * gamma0 * gamma0 * gamma0 * (
-            out.vartheta_radps2 + eta0)
-        if cfg.projection:
-            eta1 = min(eta1, cfg.eta_hat_max)
-            gamma1 = min(max(gamma1, cfg.gamma_hat_min), cfg.gamma_hat_max)
-        return BacksteppingState(eta1, gamma1)
-    # ∫(ϑ + η̂(τ)) dτ over the sample, η̂ linear in τ and clipped at eta_hat_max if projecting.
-    if cfg.projection and eta1 > cfg.eta_hat_max:
-        eta_max = cfg.eta_hat_max
-        t_hit = (eta_max - eta0) / eta_rate if eta0 < eta_max else 0.0
-        eta_int = (eta0 * t_hit + 0.5 * eta_rate * t_hit * t_hit
-                   + eta_max * (sample_time_s - t_hit))
-        eta1 = eta_max
-    else:
-        eta_int = eta0 * sample_time_s + 0.5 * eta_rate * sample_time_s * sample_time_s
-    big_k = cfg.lambda2 * ce22 * (out.vartheta_radps2 * sample_time_s + eta_int)
-    denom = 1.0 - 2.0 * gamma0 * gamma0 * big_k        # γ̂⁻²(t+T) γ̂²(t)
-    gamma1 = gamma0 / math.sqrt(denom) if denom > 0.0 else math.inf
-    if cfg.projection:
-        gamma1 = min(max(gamma1, cfg.gamma_hat_min), cfg.gamma_hat_max)
-    return BacksteppingState(eta1, gamma1)
+    """Advance η̂, γ̂ of eq. (26) over one sample with e2, ϑ of ``out`` held (the kernel)."""
+    return K.backstepping_update(compile_backstepping(cfg, float(sample_time_s)), state, out)
 
 
 def gamma_escape_time_s(gamma_hat0: float, lambda2: float, c: float, e2_radps: float,

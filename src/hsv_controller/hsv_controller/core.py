@@ -1,10 +1,10 @@
-"""The controller step both the ROS controller node and the offline runner call (ROS-free).
+"""The controller step the ROS controller node calls (ROS-free): kernel calls in, values out.
 
-One plumbing, two laws: adaptive backstepping, eqs. (21)-(26) (:mod:`hsv_controller.backstepping`)
-or the ADRC baseline, eq. (36) (:mod:`hsv_controller.adrc`). Per sample t_k the core takes the
-reference, the measurement and the ESO estimate stamped t_k and returns the fin command for
-[t_k, t_k+1] (unsaturated: the plant applies σ(δ)δ, eq. 9) and the law's internals, both as the
-serialized messages of the topic contract.
+One plumbing, two laws: adaptive backstepping, eqs. (21)-(26), or the ADRC baseline, eq. (36)
+(:mod:`hsv_controller.kernels`). Per sample t_k the core takes the reference, the measurement
+and the ESO estimate stamped t_k and returns the fin command for [t_k, t_k+1] (unsaturated:
+the plant applies σ(δ)δ, eq. 9) and the law's internals (:data:`BACKSTEPPING_FIELDS` or
+:data:`ADRC_FIELDS`, the named vector of ``hsv/controller/internals``).
 """
 from __future__ import annotations
 
@@ -14,9 +14,10 @@ from typing import NamedTuple
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import param, validate
 
-from hsv_controller.adrc import AdrcConfig, adrc_command, load_adrc_gains
-from hsv_controller.backstepping import (BacksteppingConfig, backstepping_command,
-                                         backstepping_init, backstepping_update)
+from hsv_controller import kernels as K
+from hsv_controller.adrc import AdrcConfig, compile_adrc, load_adrc_gains
+from hsv_controller.backstepping import (BacksteppingConfig, backstepping_init,
+                                         compile_backstepping)
 
 LAWS = ('backstepping', 'adrc')
 
@@ -24,6 +25,7 @@ LAWS = ('backstepping', 'adrc')
 BACKSTEPPING_FIELDS = ('e1_rad', 'e2_radps', 'chi1_radps', 'chi1_dot_radps2', 'eta_hat_radps2',
                        'gamma_hat', 'adaptive_rad', 'linear_rad', 'b0_radps2', 'fin_unsat_rad')
 ADRC_FIELDS = ('e_rad', 'e_dot_radps', 'kp_ps2', 'kd_ps', 'b0_radps2', 'fin_unsat_rad')
+INTERNALS_FIELDS = {'backstepping': BACKSTEPPING_FIELDS, 'adrc': ADRC_FIELDS}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,12 +41,24 @@ class ControllerNodeConfig:
         validate(self)
         T.check_timing(self.sample_rate_hz)
 
+    def keys_in_use(self) -> tuple[str, ...]:
+        """Only the chosen law's section is read (and shown)."""
+        return ('sample_rate_hz', 'law', self.law)
+
+
+def describe_law(cfg: ControllerNodeConfig) -> str:
+    """Which law and variant runs (printed in every output)."""
+    if cfg.law == 'backstepping':
+        b = cfg.backstepping
+        return (f'backstepping (eq. 25 {b.law}, feedback {b.feedback}, projection '
+                f'{"on" if b.projection else "off"})')
+    a = cfg.adrc
+    return f'adrc (eq. 36 {a.form} form, gains {a.gains}, feedback {a.feedback})'
+
 
 class ControllerOutput(NamedTuple):
-    fin_cmd_rad: float
-    fin_cmd_raw: bytes
-    internals: tuple[float, ...]
-    internals_raw: bytes
+    fin_cmd_rad: float                 # δz for [t_k, t_k+1], unsaturated
+    internals: tuple[float, ...]       # the law's named-vector values at t_k
 
 
 class ControllerCore:
@@ -53,44 +67,32 @@ class ControllerCore:
     def __init__(self, cfg: ControllerNodeConfig) -> None:
         self.cfg = cfg
         self.sample_time_s = T.seconds(T.sample_time_ns(cfg.sample_rate_hz))
-        if cfg.law == 'backstepping':
-            self.fields = BACKSTEPPING_FIELDS
+        self.fields = INTERNALS_FIELDS[cfg.law]
+        self.backstepping = cfg.law == 'backstepping'
+        if self.backstepping:
             self.feedback = cfg.backstepping.feedback
+            self._params = compile_backstepping(cfg.backstepping, self.sample_time_s)
             self._state = backstepping_init(cfg.backstepping)
         else:
-            self.fields = ADRC_FIELDS
             self.feedback = cfg.adrc.feedback
-            self._table = load_adrc_gains(cfg.adrc)
-        self._codec = T.JointStateCodec(self.fields, len(self.fields))
+            self._params = compile_adrc(cfg.adrc.form, load_adrc_gains(cfg.adrc))
+        self._estimated = self.feedback == 'estimated'
 
     def describe(self) -> str:
-        """Which law and variant runs (printed in every output)."""
-        if self.cfg.law == 'backstepping':
-            return (f'backstepping (eq. 25 {self.cfg.backstepping.law}, feedback '
-                    f'{self.feedback}, projection {"on" if self.cfg.backstepping.projection else "off"})')
-        return (f'adrc (eq. 36 {self.cfg.adrc.form} form, gains {self.cfg.adrc.gains}, feedback '
-                f'{self.feedback})')
+        return describe_law(self.cfg)
 
     def on_sample(self, t_ns: int, phi_r: float, phi_r_dot: float, phi_r_ddot: float,
                   pitch_rad: float, rate_radps: float, x1_hat: float, x2_hat: float,
                   f_hat: float, b0: float) -> ControllerOutput:
-        if self.feedback == 'measured':
-            x1, x2 = pitch_rad, rate_radps
-        else:
-            x1, x2 = x1_hat, x2_hat
-        if self.cfg.law == 'backstepping':
-            bs = self.cfg.backstepping
-            out = backstepping_command(bs, self._state, phi_r, phi_r_dot, phi_r_ddot, x1, x2,
-                                       f_hat, b0)
-            values = (out.e1_rad, out.e2_radps, out.chi1_radps, out.chi1_dot_radps2,
-                      self._state.eta_hat, self._state.gamma_hat, out.adaptive_rad,
-                      out.linear_rad, b0, out.fin_cmd_rad)
-            self._state = backstepping_update(bs, self._state, out, self.sample_time_s)
-            fin = out.fin_cmd_rad
-        else:
-            out = adrc_command(self.cfg.adrc.form, self._table, T.seconds(t_ns), phi_r,
-                               phi_r_dot, x1, x2, f_hat, b0)
-            values = (out.e_rad, out.e_dot_radps, out.kp, out.kd, b0, out.fin_cmd_rad)
-            fin = out.fin_cmd_rad
-        return ControllerOutput(fin, T.FIN_CMD_CODEC.encode(t_ns, (fin,)), values,
-                                self._codec.encode(t_ns, values))
+        x1, x2 = (x1_hat, x2_hat) if self._estimated else (pitch_rad, rate_radps)
+        if self.backstepping:
+            s = self._state
+            out = K.backstepping_command(self._params, s, phi_r, phi_r_dot, phi_r_ddot, x1, x2,
+                                         f_hat, b0)
+            self._state = K.backstepping_update(self._params, s, out)
+            return ControllerOutput(out.fin_cmd_rad, (
+                out.e1_rad, out.e2_radps, out.chi1_radps, out.chi1_dot_radps2, s.eta_hat,
+                s.gamma_hat, out.adaptive_rad, out.linear_rad, b0, out.fin_cmd_rad))
+        out = K.adrc_command(self._params, T.seconds(t_ns), phi_r, phi_r_dot, x1, x2, f_hat, b0)
+        return ControllerOutput(out.fin_cmd_rad, (out.e_rad, out.e_dot_radps, out.kp_ps2,
+                                                  out.kd_ps, b0, out.fin_cmd_rad))

@@ -22,7 +22,6 @@ Shipped tables (``hsv_controller/gains/``): ``paper`` = paper_table1.yaml (Table
 """
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import math
 import os
@@ -30,6 +29,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from hsv_msgs_py.config import ConfigError
+from hsv_msgs_py.kernels import as_float_array, interp_clamped
 
 __all__ = ['GainTable', 'SHIPPED_TABLES', 'shipped_table_path', 'resolve_gain_table_path',
            'load_gain_table', 'gain_table_from_mapping', 'save_gain_table', 'gain_table_yaml']
@@ -72,17 +72,18 @@ class GainTable:
                     raise ConfigError(f'gain table {name}[{i}] = {v!r} must be positive')
 
     def at(self, t_s: float) -> tuple[float, float]:
-        """(kp, kd) at time ``t_s``: linear between feature points, constant outside."""
-        times = self.times_s
-        if t_s <= times[0]:
-            return self.kp[0], self.kd[0]
-        if t_s >= times[-1]:
-            return self.kp[-1], self.kd[-1]
-        i = bisect.bisect_right(times, t_s)          # times[i-1] <= t_s < times[i]
-        t0 = times[i - 1]
-        w = (t_s - t0) / (times[i] - t0)
-        kp0, kd0 = self.kp[i - 1], self.kd[i - 1]
-        return kp0 + w * (self.kp[i] - kp0), kd0 + w * (self.kd[i] - kd0)
+        """(kp, kd) at time ``t_s``: linear between feature points, constant outside (the
+        kernel the ADRC law uses, :func:`hsv_controller.kernels.adrc_gains`)."""
+        times, kp, kd = self._arrays()
+        return interp_clamped(float(t_s), times, kp), interp_clamped(float(t_s), times, kd)
+
+    def _arrays(self):
+        arrays = self.__dict__.get('_arrays_cache')
+        if arrays is None:
+            arrays = (as_float_array(self.times_s), as_float_array(self.kp),
+                      as_float_array(self.kd))
+            object.__setattr__(self, '_arrays_cache', arrays)
+        return arrays
 
 
 def shipped_table_path(name: str) -> Path:

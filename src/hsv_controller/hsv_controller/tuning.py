@@ -12,11 +12,13 @@ Model per feature point, the nominal small-perturbation model (4)-(6), with x = 
 
 discretised exactly under a zero-order hold at 100 Hz (matrix exponential, once per point).
 
-Loop (the same pieces as the real one): the discrete ESO of :mod:`hsv_eso.eso` (eq. 15, form
-``zoh_current``, ωo = 5 rad/s, b0 = a4, x̂(0) = 0, fed the *applied* fin), the standard ADRC law
-``δ = (kp e + kd ė − f̂)/b0`` (:func:`hsv_controller.adrc.adrc_law`, measured feedback: e, ė from
-Δφ, Δφ̇), and the fin saturated at ±30° (applied symmetrically to the deviation Δδ: the trim fin
-of the winged cone is under 1°, so the asymmetry is ignored).
+Loop (the same kernels as the real one, compiled: :func:`hsv_controller.kernels.tuning_loop_step`):
+the discrete ESO of :mod:`hsv_eso.kernels` (eq. 15, form ``zoh_current``, ωo = 5 rad/s, b0 = a4,
+x̂(0) = 0, fed the *applied* fin), the standard ADRC law ``δ = (kp e + kd ė − f̂)/b0``
+(:func:`hsv_controller.kernels.adrc_law`, measured feedback: e, ė from Δφ, Δφ̇), and the fin
+saturated at ±30° (applied symmetrically to the deviation Δδ: the trim fin of the winged cone is
+under 1°, so the asymmetry is ignored). The optimiser evaluates each generation's population in
+one call (:func:`~hsv_controller.kernels.tuning_costs`).
 
 Cost of one (kp, kd) at one point, for a **plain 1° pitch step** at t = 0 (φ̇r = 0, so no
 derivative kick; a plain step is the classic GA/ITAE benchmark and the harshest case for the
@@ -36,9 +38,10 @@ deviations and the ESO starting at zero::
 
 Optimiser: :func:`scipy.optimize.differential_evolution` (an evolutionary algorithm, the
 description's "GA"), one independent 2-D search per feature point, ``rng=seed``, ``workers=1``,
-``updating='deferred'``, ``polish=False`` (the cost has kinks where saturation starts, and a
-gradient polish would only spend evaluations), ``tol=0`` so every run uses exactly
-``maxiter`` generations. Same seed, same budget, same model → same table bit for bit.
+``updating='deferred'``, ``vectorized=True`` (a generation in one kernel call),
+``polish=False`` (the cost has kinks where saturation starts, and a gradient polish would only
+spend evaluations), ``tol=0`` so every run uses exactly ``maxiter`` generations. Same seed, same
+budget, same model → same table bit for bit.
 
 Bounds kp ∈ [1, 400] 1/s², kd ∈ [1, 150] 1/s: with f̂ ≈ f the loop is s² + kd s + kp, so
 kp ≤ 400 means ωn ≤ 20 rad/s (four times the ESO bandwidth, beyond which the ωo = 5 observer
@@ -70,10 +73,10 @@ from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
-from hsv_eso.eso import EsoConfig, EsoState, eso_gains, eso_init, eso_step
+from hsv_eso.eso import EsoConfig, EsoState, eso_gains
 from hsv_msgs_py.config import param, validate
 
-from hsv_controller.adrc import adrc_law
+from hsv_controller import kernels as K
 from hsv_controller.gains import GainTable, load_gain_table, save_gain_table
 
 __all__ = ['PitchModel', 'TuningConfig', 'StepMetrics', 'PointResult', 'prepare',
@@ -169,10 +172,10 @@ class TuningConfig:
 
 
 class _Prepared(NamedTuple):
-    """Per-point constants of the loop: ZOH plant (Φ, Γ as floats), ESO gains, limits."""
+    """Per-point constants of the loop: ZOH plant (Φ, Γ as arrays), ESO gains, limits."""
 
-    phi: tuple[float, ...]     # 3×3 row-major
-    gam: tuple[float, ...]     # 3
+    phi: np.ndarray            # 3×3 row-major (9)
+    gam: np.ndarray            # 3
     b0: float
     eso_cfg: Any
     eso_gains: Any
@@ -194,25 +197,21 @@ def prepare(model: PitchModel, cfg: TuningConfig = TuningConfig()) -> _Prepared:
     aug[:3, 3] = b_vec
     ed = expm(aug * t)
     eso_cfg = EsoConfig(bandwidth_radps=cfg.eso_bandwidth_radps, form=cfg.eso_form)
-    return _Prepared(tuple(float(v) for v in ed[:3, :3].ravel()),
-                     tuple(float(v) for v in ed[:3, 3]), model.a4, eso_cfg,
-                     eso_gains(eso_cfg, t), t, math.radians(cfg.fin_limit_deg),
-                     math.radians(cfg.step_deg), int(round(cfg.horizon_s / t)), cfg)
+    return _Prepared(np.ascontiguousarray(ed[:3, :3].ravel()), np.ascontiguousarray(ed[:3, 3]),
+                     float(model.a4), eso_cfg, eso_gains(eso_cfg, t), t,
+                     math.radians(cfg.fin_limit_deg), math.radians(cfg.step_deg),
+                     int(round(cfg.horizon_s / t)), cfg)
 
 
 def _loop_step(p: _Prepared, kp: float, kd: float, ref_rad: float, x1: float, x2: float,
                x3: float, eso: Any, u_prev: float, first: bool):
-    """One sample: ESO update with y_k and the fin applied over the last interval, the ADRC
-    law, the fin limit, and the exact ZOH plant step. Returns the next loop state and δ_cmd."""
-    eso = eso_init(p.eso_cfg, x1) if first else eso_step(p.eso_gains, eso, x1, u_prev, p.b0)
-    u_cmd = adrc_law('standard', kp, kd, ref_rad - x1, -x2, eso.f_hat_radps2, p.b0)
-    lim = p.limit_rad
-    u = lim if u_cmd > lim else (-lim if u_cmd < -lim else u_cmd)
-    ph, g = p.phi, p.gam
-    n1 = ph[0] * x1 + ph[1] * x2 + ph[2] * x3 + g[0] * u
-    n2 = ph[3] * x1 + ph[4] * x2 + ph[5] * x3 + g[1] * u
-    n3 = ph[6] * x1 + ph[7] * x2 + ph[8] * x3 + g[2] * u
-    return n1, n2, n3, eso, u, u_cmd
+    """One sample of the tuner's loop (the kernel :func:`hsv_controller.kernels.tuning_loop_step`);
+    returns the next loop state and δ_cmd."""
+    if eso is None:
+        eso = EsoState(0.0, 0.0, 0.0, 0.0, 0.0, 0)
+    return K.tuning_loop_step(p.phi, p.gam, p.eso_gains, p.b0, float(kp), float(kd),
+                              float(ref_rad), float(x1), float(x2), float(x3), eso,
+                              float(u_prev), bool(first), p.limit_rad)
 
 
 class StepMetrics(NamedTuple):
@@ -226,42 +225,25 @@ class StepMetrics(NamedTuple):
 
 
 def step_metrics(p: _Prepared, kp: float, kd: float) -> StepMetrics:
-    """Simulate the plain step of ``p.cfg`` with gains (kp, kd); pure-float loop."""
-    step = p.step_rad
-    inv_step = 1.0 / step
-    t = p.t_s
-    n = p.n_steps
-    bound = DIVERGED_RATIO * step
-    x1 = x2 = x3 = 0.0
-    eso = None
-    u = 0.0
-    lim = p.limit_rad
-    itae = 0.0
-    peak = 0.0
-    n_sat = 0
-    for k in range(n + 1):
-        if not abs(x1) <= bound:          # also catches NaN
-            return StepMetrics(math.inf, math.inf, n_sat * t, True, k)
-        itae += k * abs(step - x1)
-        if x1 > peak:
-            peak = x1
-        if k == n:
-            break
-        x1, x2, x3, eso, u, u_cmd = _loop_step(p, kp, kd, step, x1, x2, x3, eso, u, k == 0)
-        if abs(u_cmd) > lim:
-            n_sat += 1
-    return StepMetrics(itae * t * t * inv_step, peak * inv_step - 1.0, n_sat * t, False, n)
+    """Simulate the plain step of ``p.cfg`` with gains (kp, kd) (the compiled loop)."""
+    return StepMetrics(*K.tuning_step_metrics(p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad,
+                                              p.step_rad, p.t_s, p.n_steps, DIVERGED_RATIO,
+                                              float(kp), float(kd)))
+
+
+def tuning_costs(p: _Prepared, kp: np.ndarray, kd: np.ndarray) -> np.ndarray:
+    """J of every (kp[i], kd[i]) (see :func:`tuning_cost`), in one kernel call."""
+    cfg = p.cfg
+    return K.tuning_costs(p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s,
+                          p.n_steps, DIVERGED_RATIO, DIVERGED_COST,
+                          0.01 * cfg.overshoot_allow_pct, cfg.overshoot_weight_s2,
+                          cfg.saturation_weight_s, np.ascontiguousarray(kp, dtype=np.float64),
+                          np.ascontiguousarray(kd, dtype=np.float64))
 
 
 def tuning_cost(p: _Prepared, kp: float, kd: float) -> float:
     """J = ITAE + w_os max(0, OS − OS_allow) + w_sat T_sat (diverged: 1e4 (2 − k/N))."""
-    m = step_metrics(p, kp, kd)
-    if m.diverged:
-        return DIVERGED_COST * (2.0 - m.diverged_at / p.n_steps)
-    cfg = p.cfg
-    excess = m.overshoot - 0.01 * cfg.overshoot_allow_pct
-    return (m.itae_s2 + cfg.overshoot_weight_s2 * (excess if excess > 0.0 else 0.0)
-            + cfg.saturation_weight_s * m.saturation_s)
+    return float(tuning_costs(p, np.array([float(kp)]), np.array([float(kd)]))[0])
 
 
 def closed_loop_matrix(p: _Prepared, kp: float, kd: float) -> np.ndarray:
@@ -300,12 +282,14 @@ def tune_point(model: PitchModel, cfg: TuningConfig = TuningConfig(), seed: int 
     from scipy.optimize import differential_evolution
 
     p = prepare(model, cfg)
-    res = differential_evolution(lambda x: tuning_cost(p, float(x[0]), float(x[1])),
+    res = differential_evolution(lambda x: tuning_costs(p, x[0], x[1]),
                                  cfg.bounds, rng=seed, maxiter=maxiter, popsize=popsize,
                                  tol=0.0, atol=0.0, polish=False, updating='deferred',
-                                 workers=1, init='latinhypercube')
+                                 workers=1, init='latinhypercube', vectorized=True)
     kp, kd = float(res.x[0]), float(res.x[1])
-    return PointResult(kp, kd, tuning_cost(p, kp, kd), int(res.nfev))
+    # vectorized: res.nfev counts calls, each evaluating the whole population
+    evaluations = int(res.nfev) * popsize * len(cfg.bounds)
+    return PointResult(kp, kd, tuning_cost(p, kp, kd), evaluations)
 
 
 def tune_table(times_s: Sequence[float], models: Sequence[PitchModel],
@@ -334,18 +318,17 @@ def model_from_meta(entry: Any) -> PitchModel:
 
 
 def nominal_schedule():
-    """hsv_plant's :class:`DesignSchedule` of the default scenario: default InitialCondition
-    (33 528 m, 4590 m/s, level, trimmed), default reference (reentry profile, T_r = 10 s, around
-    the trim pitch), default DesignConfig (the paper's feature times), flat Earth."""
+    """hsv_plant's :class:`DesignSchedule` of the default scenario: the nominal vehicle from the
+    default design condition (33 528 m, 4590 m/s, level, trimmed), the default reference
+    (reentry profile, T_r = 10 s, around the nominal trim pitch), the paper's feature times,
+    flat Earth."""
     from hsv_plant.schedule import DesignConfig, DesignSchedule
-    from hsv_plant.simulator import InitialCondition
-    from hsv_plant.trim import trim
     from hsv_reference.profiles import ReferenceConfig, make_profile
 
-    initial = InitialCondition()
-    phi0 = trim(initial.altitude_m, initial.speed_mps, initial.flight_path_rad).pitch_rad
+    design = DesignConfig()
+    phi0 = DesignSchedule.nominal_trim(design).pitch_rad
     profile = make_profile(ReferenceConfig(), phi0)
-    return DesignSchedule(DesignConfig(), initial, lambda t: profile.sample(t).phi_rad)
+    return DesignSchedule(design, lambda t: profile.sample(t).phi_rad)
 
 
 def plant_models(times_s: Sequence[float] | None = None
@@ -404,7 +387,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         'overshoot - 5 %) + 1 s * saturated time [s].',
         f'Optimiser: scipy differential_evolution per point, rng={args.seed}, '
         f'maxiter={args.maxiter}, popsize={args.popsize}, tol=0, polish=False, '
-        "updating='deferred', workers=1;",
+        "updating='deferred', vectorized=True, workers=1;",
         f'bounds kp [{cfg.kp_min:g}, {cfg.kp_max:g}] 1/s^2, kd [{cfg.kd_min:g}, '
         f'{cfg.kd_max:g}] 1/s (justification: hsv_controller.tuning docstring).',
         'Per-point cost, tuned vs Table 1 (same loop and cost): ' + ', '.join(

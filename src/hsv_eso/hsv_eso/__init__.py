@@ -1,9 +1,5 @@
 """Third-order linear extended state observer (paper eq. 15), discrete forms, and the ESO node.
 
-The math lives in :mod:`hsv_eso.eso` (ROS-free).
+The equations are the kernels of :mod:`hsv_eso.kernels`; gains, configuration and the pole
+analysis are in :mod:`hsv_eso.eso` (ROS-free). Nothing is imported here.
 """
-from hsv_eso.eso import (EsoConfig, EsoGains, EsoState, design_pole, error_matrix, error_poles,
-                         eso_gains, eso_init, eso_step, eso_update, spectral_radius)
-
-__all__ = ['EsoConfig', 'EsoGains', 'EsoState', 'design_pole', 'error_matrix', 'error_poles',
-           'eso_gains', 'eso_init', 'eso_step', 'eso_update', 'spectral_radius']

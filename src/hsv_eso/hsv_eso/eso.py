@@ -9,7 +9,7 @@ Plant seen by the observer (paper eq. 14): x1 = φ, x2 = φ̇, x3 = f (total dis
 
 has the triple pole s = −ωo (bandwidth parameterisation, Gao 2003). ``u`` is the **applied**
 (saturated) fin σ(δz)δz, not the command, and ``b0 = a4`` [1/s²] is time-varying, given by the
-caller at every step (see shared/reference/control-notes.md, "Reading the paper's laws").
+caller at every step (docs/control.md, "The observer").
 
 Discrete forms (:attr:`EsoConfig.form`), sample time T:
 
@@ -28,9 +28,12 @@ Discrete forms (:attr:`EsoConfig.form`), sample time T:
   estimate at t_k uses y_0 … y_{k−1} (that is what forward Euler is), so the state keeps the
   last measurement.
 
+The per-sample equations are the kernels of :mod:`hsv_eso.kernels`; this module computes the
+gains once and gives the Python face with one-line errors.
+
 Calling contract (no caller keeps u[k−1] by hand): :func:`eso_init` at the first measurement
 y_0 (t_0) returns the estimate at t_0; then at every later sample t_k one call of
-:func:`eso_update` (or the hot-path kernel :func:`eso_step`) with the measurement y_k and the
+:func:`eso_update` (or the kernel :func:`eso_step`) with the measurement y_k and the
 input that *acted* over [t_{k−1}, t_k] (the plant reports the applied fin with the
 measurement) and the b0 that goes with that interval. The state records that input
 (``u_applied_rad``), the last measurement and the step count k.
@@ -55,16 +58,22 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import NamedTuple
 
 import numpy as np
 
 from hsv_msgs_py.config import ConfigError, param, validate
 
+from hsv_eso.kernels import (FORM_EULER, FORM_ZOH_CURRENT, INIT_MEASUREMENT, INIT_ZERO,
+                             STATUS_OK, EsoGains, EsoState, eso_step)
+from hsv_eso.kernels import eso_init as _eso_init_kernel
+
 __all__ = ['EsoConfig', 'EsoState', 'EsoGains', 'eso_gains', 'eso_init', 'eso_step',
-           'eso_update', 'error_matrix', 'error_poles', 'design_pole', 'spectral_radius']
+           'eso_update', 'error_matrix', 'error_poles', 'design_pole', 'spectral_radius',
+           'FORMS', 'form_code', 'init_code']
 
 FORMS = ('zoh_current', 'euler')
+_FORM_CODES = {'zoh_current': FORM_ZOH_CURRENT, 'euler': FORM_EULER}
+_INIT_CODES = {'zero': INIT_ZERO, 'measurement': INIT_MEASUREMENT}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,36 +101,14 @@ class EsoConfig:
                               'expected 3 [x1_hat_rad, x2_hat_radps, f_hat_radps2]')
 
 
-class EsoState(NamedTuple):
-    """Observer state at t_k (immutable; a NamedTuple because it is rebuilt every step).
-
-    ``u_applied_rad`` is the input that acted over [t_{k−1}, t_k] (0 at k = 0), ``y_rad`` the
-    last measurement y_k, ``k`` the number of updates since :func:`eso_init`.
-    """
-
-    x1_hat_rad: float
-    x2_hat_radps: float
-    f_hat_radps2: float
-    u_applied_rad: float
-    y_rad: float
-    k: int
+def form_code(config: EsoConfig) -> int:
+    """The kernels' code of ``config.form``."""
+    return _FORM_CODES[config.form]
 
 
-@dataclasses.dataclass(frozen=True, slots=True)
-class EsoGains:
-    """Per-(ωo, T) constants of one discrete form, built once by :func:`eso_gains`.
-
-    ``'zoh_current'``: ``l1, l2, l3`` are the corrector gains L [-, 1/s, 1/s²].
-    ``'euler'``: ``l1, l2, l3`` are T·(3ωo, 3ωo², ωo³) [-, 1/s, 1/s²].
-    """
-
-    form: str
-    bandwidth_radps: float
-    sample_time_s: float
-    half_t2_s2: float
-    l1: float
-    l2: float
-    l3: float
+def init_code(config: EsoConfig) -> int:
+    """The kernels' code of ``config.initial_estimate``."""
+    return _INIT_CODES[config.initial_estimate]
 
 
 def _check_sample_time(sample_time_s: float) -> float:
@@ -145,7 +132,7 @@ def eso_gains(config: EsoConfig, sample_time_s: float) -> EsoGains:
         l3 = one_m_beta ** 3 / (t * t)
     else:
         l1, l2, l3 = t * 3.0 * wo, t * 3.0 * wo * wo, t * wo ** 3
-    return EsoGains(config.form, wo, t, 0.5 * t * t, l1, l2, l3)
+    return EsoGains(form_code(config), float(wo), t, 0.5 * t * t, l1, l2, l3)
 
 
 def eso_init(config: EsoConfig, y0_rad: float, rate0_radps: float | None = None) -> EsoState:
@@ -153,42 +140,21 @@ def eso_init(config: EsoConfig, y0_rad: float, rate0_radps: float | None = None)
     if not math.isfinite(y0_rad) or (rate0_radps is not None and not math.isfinite(rate0_radps)):
         raise ValueError(f'eso_init: y0_rad = {y0_rad!r}, rate0_radps = {rate0_radps!r} must be '
                          'finite')
-    if config.initial_estimate == 'measurement':
-        rate = 0.0 if rate0_radps is None else float(rate0_radps)
-        return EsoState(float(y0_rad), rate, 0.0, 0.0, float(y0_rad), 0)
     x1, x2, x3 = (float(v) for v in config.x_hat0)
-    return EsoState(x1, x2, x3, 0.0, float(y0_rad), 0)
-
-
-def eso_step(gains: EsoGains, state: EsoState, y_rad: float, u_applied_rad: float,
-             b0: float) -> EsoState:
-    """One sample of the discrete ESO (hot path: floats only, no exp()).
-
-    ``y_rad`` is y_k, ``u_applied_rad`` the applied input over [t_{k−1}, t_k] and ``b0`` [1/s²]
-    the input gain a4 for that interval. Raises ValueError on a non-finite input (one NaN would
-    otherwise poison the estimate for good).
-    """
-    if not math.isfinite(y_rad + u_applied_rad + b0):
-        raise ValueError(f'eso_step: non-finite input y_rad = {y_rad!r}, u_applied_rad = '
-                         f'{u_applied_rad!r}, b0 = {b0!r}')
-    x1, x2, x3, _u, y_prev, k = state
-    t = gains.sample_time_s
-    acc = x3 + b0 * u_applied_rad  # x̂3 + b0 u: modelled acceleration over the interval
-    if gains.form == 'zoh_current':
-        p1 = x1 + t * x2 + gains.half_t2_s2 * acc  # predictor Φ x̂ + Γ u
-        p2 = x2 + t * acc
-        r = y_rad - p1  # innovation y_k − x̂⁻1
-        return EsoState(p1 + gains.l1 * r, p2 + gains.l2 * r, x3 + gains.l3 * r,
-                        u_applied_rad, y_rad, k + 1)
-    e1 = x1 - y_prev  # forward Euler of (15): x̂1 − y at t_{k−1}
-    return EsoState(x1 + t * x2 - gains.l1 * e1, x2 + t * acc - gains.l2 * e1,
-                    x3 - gains.l3 * e1, u_applied_rad, y_rad, k + 1)
+    rate = 0.0 if rate0_radps is None else float(rate0_radps)
+    return _eso_init_kernel(init_code(config), x1, x2, x3, float(y0_rad), rate)
 
 
 def eso_update(config: EsoConfig, sample_time_s: float, state: EsoState, y_rad: float,
                u_applied_rad: float, b0: float) -> EsoState:
-    """:func:`eso_step` with the cached :func:`eso_gains` of (config, T)."""
-    return eso_step(eso_gains(config, sample_time_s), state, y_rad, u_applied_rad, b0)
+    """:func:`eso_step` with the cached :func:`eso_gains` of (config, T); raises ValueError on a
+    non-finite input (one NaN would otherwise poison the estimate for good)."""
+    new, status = eso_step(eso_gains(config, sample_time_s), state, float(y_rad),
+                           float(u_applied_rad), float(b0))
+    if status != STATUS_OK:
+        raise ValueError(f'eso_step: non-finite input y_rad = {y_rad!r}, u_applied_rad = '
+                         f'{u_applied_rad!r}, b0 = {b0!r}')
+    return new
 
 
 def error_matrix(config: EsoConfig, sample_time_s: float) -> np.ndarray:
@@ -202,7 +168,7 @@ def error_matrix(config: EsoConfig, sample_time_s: float) -> np.ndarray:
     g = eso_gains(config, sample_time_s)
     t = g.sample_time_s
     lc = np.outer([g.l1, g.l2, g.l3], [1.0, 0.0, 0.0])
-    if g.form == 'zoh_current':
+    if g.form == FORM_ZOH_CURRENT:
         phi = np.array([[1.0, t, 0.5 * t * t], [0.0, 1.0, t], [0.0, 0.0, 1.0]])
         return (np.eye(3) - lc) @ phi
     a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])

@@ -1,10 +1,11 @@
 """ESO node: one observer step per sample, eq. (15), on the plant's measurement (thin plumbing).
 
 Inputs stamped t_k: ``hsv/measured`` (pitch y_k and the fin applied over [t_k−1, t_k]) and,
-when b0 is computed from the live flight condition, ``hsv/true_state`` (speed, altitude).
-Output stamped t_k: ``hsv/eso/estimate``.
+when b0 comes from the live flight condition, ``hsv/true_state`` (its dynamic pressure).
+Output stamped t_k: ``hsv/eso/estimate`` (:class:`~hsv_eso.core.EsoCore`).
 """
-from __future__ import annotations
+if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
+    import hsv_msgs_py.quiet_start         # noqa: F401
 
 import sys
 
@@ -18,15 +19,15 @@ from hsv_eso.core import EsoCore, EsoNodeConfig
 
 
 class EsoNode(HsvNode):
-    def __init__(self) -> None:
-        super().__init__('eso')
-        self.core = EsoCore(declare_config(self, EsoNodeConfig))
+    def __init__(self, cfg: EsoNodeConfig | None = None, **kwargs) -> None:
+        super().__init__('eso', **kwargs)
+        self.core = EsoCore(cfg if cfg is not None else declare_config(self, EsoNodeConfig))
+        live = self.core.needs_flight_condition
         self.pub = self.create_publisher(JointState, T.ESTIMATE.name, loop_qos())
-        inputs = ['measured'] + (['true_state'] if self.core.needs_flight_condition else [])
-        self.sync = StampSync(inputs, self.on_sample)
+        self.sync = StampSync(['measured'] + (['true_state'] if live else []), self.on_sample)
         self.subs = [self.create_subscription(JointState, T.MEASURED.name,
                                               self.guard(self.on_measured), loop_qos(), raw=True)]
-        if self.core.needs_flight_condition:
+        if live:
             self.subs.append(self.create_subscription(
                 JointState, T.TRUE_STATE.name, self.guard(self.on_true_state), loop_qos(),
                 raw=True))
@@ -38,20 +39,21 @@ class EsoNode(HsvNode):
         self.sync.put('measured', T.MEASURED.name, m[0], m)
 
     def on_true_state(self, raw: bytes) -> None:
-        t_ns, flight = T.named_from_raw(T.TRUE_STATE, raw, ('speed_mps', 'altitude_m'))
-        self.sync.put('true_state', T.TRUE_STATE.name, t_ns, flight)
+        t_ns, (qbar,) = T.named_from_raw(T.TRUE_STATE, raw, ('dynamic_pressure_pa',))
+        self.sync.put('true_state', T.TRUE_STATE.name, t_ns, qbar)
 
-    def on_sample(self, t_ns: int, measured: tuple, flight: tuple = (0.0, 0.0)) -> None:
+    def on_sample(self, t_ns: int, measured: tuple, qbar_pa: float = 0.0) -> None:
         _, pitch, rate, fin, _fin_rate = measured
-        self.pub.publish(self.core.on_sample(t_ns, pitch, rate, fin, *flight).raw)
+        e = self.core.on_sample(t_ns, pitch, rate, fin, qbar_pa)
+        self.pub.publish(T.ESTIMATE_CODEC.encode(t_ns, e))
 
     def poll(self) -> None:
         self.gate.poll()
 
 
-def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(EsoNode, args, 'eso'))
+def main(args: list[str] | None = None) -> int:
+    return run_node(EsoNode, args, 'eso')
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

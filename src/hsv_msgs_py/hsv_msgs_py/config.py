@@ -21,7 +21,7 @@ import typing
 from typing import Any, Mapping
 
 __all__ = ['ConfigError', 'param', 'validate', 'from_mapping', 'to_mapping', 'flatten',
-           'from_flat', 'field_specs', 'FieldSpec', 'parse_override']
+           'from_flat', 'FieldSpec', 'parse_override', 'strictly_increasing']
 
 
 class ConfigError(ValueError):
@@ -68,9 +68,14 @@ def param(default: Any, *, unit: str = '', doc: str, lo: float | None = None,
     return dataclasses.field(default=default, metadata={'spec': spec})
 
 
-def field_specs(cls: type) -> dict[str, FieldSpec]:
-    """The :class:`FieldSpec` of every field of ``cls`` declared with :func:`param`."""
-    return {f.name: f.metadata['spec'] for f in dataclasses.fields(cls) if 'spec' in f.metadata}
+def strictly_increasing(name: str, values: Any) -> None:
+    """Raise :class:`ConfigError` naming the first value of ``values`` not above its
+    predecessor (the one check of every table of times in the project)."""
+    values = list(values)
+    for i in range(1, len(values)):
+        if not values[i] > values[i - 1]:
+            raise ConfigError(f'{name} = {values!r} must be strictly increasing: {name}[{i}] = '
+                              f'{values[i]!r} after {values[i - 1]!r}')
 
 
 def _field_types(cls: type) -> dict[str, Any]:
@@ -153,17 +158,38 @@ def from_mapping(cls: type, mapping: Mapping[str, Any], prefix: str = '') -> Any
                           + ', '.join(names))
     kwargs = {k: _coerce(prefix + k, types[k], v) for k, v in mapping.items()}
     try:
-        return cls(**kwargs)
+        instance = cls(**kwargs)
     except ConfigError as exc:
         if prefix and not str(exc).startswith(prefix):
             raise ConfigError(prefix + str(exc)) from None
         raise
+    _check_keys_in_use(instance, kwargs, prefix)
+    return instance
+
+
+def _check_keys_in_use(instance: Any, given: Mapping[str, Any], prefix: str) -> None:
+    """A config with ``keys_in_use()`` (fields that depend on a mode) rejects a value, other
+    than the default, for a key its mode does not read."""
+    keys_in_use = getattr(instance, 'keys_in_use', None)
+    if keys_in_use is None:
+        return
+    used = keys_in_use()
+    defaults = type(instance)()
+    for key, value in given.items():
+        if key not in used and value != getattr(defaults, key):
+            mode = ', '.join(f'{k} = {getattr(instance, k)!r}' for k in used[:1])
+            raise ConfigError(f'{prefix}{key} = {value!r} is not used with {prefix}{mode}: '
+                              f'allowed keys for it are ' + ', '.join(used))
 
 
 def to_mapping(instance: Any) -> dict[str, Any]:
     """Nested plain dict (tuples as lists) of a config dataclass, for YAML and bag metadata."""
     out: dict[str, Any] = {}
+    keys_in_use = getattr(instance, 'keys_in_use', None)
+    used = keys_in_use() if keys_in_use is not None else None
     for f in dataclasses.fields(instance):
+        if used is not None and f.name not in used:
+            continue          # a mode-dependent config shows only the keys its mode reads
         value = getattr(instance, f.name)
         if dataclasses.is_dataclass(value):
             out[f.name] = to_mapping(value)

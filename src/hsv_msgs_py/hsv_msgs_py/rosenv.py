@@ -8,7 +8,7 @@ variables:
 ``ROS_DOMAIN_ID``                  the given id (one per parallel run; :func:`allocate_domain_id`)
 ``ROS_AUTOMATIC_DISCOVERY_RANGE``  ``LOCALHOST``: no multicast, discovery peer 127.0.0.1
 ``RMW_IMPLEMENTATION``             ``rmw_fastrtps_cpp``
-``FASTRTPS_DEFAULT_PROFILES_FILE`` ``<repo>/config/fastdds_localhost.xml`` (read by Fast DDS 2.x)
+``FASTRTPS_DEFAULT_PROFILES_FILE`` the package's ``config/fastdds_localhost.xml`` (Fast DDS 2.x)
 ``FASTDDS_DEFAULT_PROFILES_FILE``  the same file (the Fast DDS 3.x name)
 ``RCUTILS_COLORIZED_OUTPUT``       ``0`` (no escape codes in captured logs)
 ``PYTHONUNBUFFERED``               ``1`` (output lines arrive as they are printed)
@@ -31,14 +31,18 @@ from typing import IO, Mapping
 
 __all__ = ['PROFILE_OVERRIDE_VAR', 'DOMAIN_ID_RANGE', 'LOCK_DIR', 'FIXED_VARIABLES',
            'PROFILE_VARIABLES', 'REMOVED_VARIABLES', 'fastdds_profile_path',
-           'ros_environment', 'allocate_domain_id', 'release_domain_id']
+           'ros_environment', 'allocate_domain_id', 'release_domain_id', 'check_domain_id',
+           'domain_from_environment', 'DOMAIN_ID_ALLOWED']
 
 PROFILE_OVERRIDE_VAR = 'HSV_FASTDDS_PROFILE'
-PROFILE_RELPATH = Path('config') / 'fastdds_localhost.xml'
+PROFILE_PATH = Path(__file__).resolve().parent / 'config' / 'fastdds_localhost.xml'
 
 # Ids handed out by allocate_domain_id. 0 is left to interactive use; with Fast DDS's default
 # port mapping, domains 0..101 fit below the Linux ephemeral port range.
 DOMAIN_ID_RANGE = range(1, 101)
+# Any id a user may give (Fast DDS's default port mapping keeps 0..101 below the ephemeral range).
+DOMAIN_IDS = range(0, 102)
+DOMAIN_ID_ALLOWED = '0..101'
 LOCK_DIR = Path('/tmp/hsv_domain_locks')
 
 # Set in the environment of every ROS process, besides ROS_DOMAIN_ID and the profile paths.
@@ -60,11 +64,11 @@ _held_locks: dict[int, IO[bytes]] = {}
 
 
 def fastdds_profile_path(env: Mapping[str, str] | None = None) -> Path:
-    """Return the Fast DDS XML profile: ``$HSV_FASTDDS_PROFILE`` or the repository's.
+    """Return the Fast DDS XML profile: ``$HSV_FASTDDS_PROFILE`` or the package's own.
 
-    The repository's profile is found by walking up from this file, so it is found both in the
-    source tree (``<repo>/src/hsv_msgs_py/hsv_msgs_py/``) and in a colcon install space under
-    the repository (``<repo>/install/.../site-packages/hsv_msgs_py/``).
+    The profile is package data of ``hsv_msgs_py`` (also installed to its ``share/`` by
+    colcon), so it is found next to this module in the source tree, a pip install or a colcon
+    workspace anywhere.
     """
     env = os.environ if env is None else env
     override = env.get(PROFILE_OVERRIDE_VAR)
@@ -73,19 +77,32 @@ def fastdds_profile_path(env: Mapping[str, str] | None = None) -> Path:
         if not path.is_file():
             raise FileNotFoundError(f'{PROFILE_OVERRIDE_VAR}={override}: no such file')
         return path
-    for parent in Path(__file__).resolve().parents:
-        candidate = parent / PROFILE_RELPATH
-        if candidate.is_file():
-            return candidate
-    raise FileNotFoundError(
-        f'{PROFILE_RELPATH} not found above {Path(__file__).resolve().parent}; '
-        f'set {PROFILE_OVERRIDE_VAR}')
+    if PROFILE_PATH.is_file():
+        return PROFILE_PATH
+    raise FileNotFoundError(f'{PROFILE_PATH} is missing from the hsv_msgs_py installation; '
+                            f'set {PROFILE_OVERRIDE_VAR}')
+
+
+def check_domain_id(domain_id: object, what: str = 'ROS_DOMAIN_ID') -> int:
+    """``domain_id`` as an int if it is allowed, else ValueError naming it (the one check)."""
+    try:
+        value = int(str(domain_id).strip())
+    except ValueError:
+        value = -1
+    if value not in DOMAIN_IDS or isinstance(domain_id, bool):
+        raise ValueError(f'{what} {domain_id!r} is not allowed: allowed {DOMAIN_ID_ALLOWED}')
+    return value
+
+
+def domain_from_environment(env: Mapping[str, str] | None = None) -> int | None:
+    """``$ROS_DOMAIN_ID`` checked, or None when it is not set."""
+    text = (os.environ if env is None else env).get('ROS_DOMAIN_ID', '').strip()
+    return check_domain_id(text, 'ROS_DOMAIN_ID') if text else None
 
 
 def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
     """Return a copy of ``base`` (default ``os.environ``) set up for a localhost-only ROS run."""
-    if domain_id not in range(0, 102):
-        raise ValueError(f'domain_id={domain_id}: must be in 0..101')
+    check_domain_id(domain_id, 'domain_id')
     env = dict(os.environ if base is None else base)
     profile = str(fastdds_profile_path(env))
     for name in REMOVED_VARIABLES:

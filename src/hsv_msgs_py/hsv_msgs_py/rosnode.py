@@ -1,10 +1,17 @@
 """rclpy plumbing shared by every node: parameters from config dataclasses, readiness, main().
 
 Nodes stay thin: they declare their configuration dataclass as ROS parameters
-(:func:`declare_config`), build their ROS-free core from it, wire subscriptions to the core and
-publish the bytes the core returns. Lock-step: nodes compute in subscription callbacks and
-copy the sample's stamp; there is no loop timer. The only timers run on the steady (wall)
-clock, for readiness polling and watchdogs.
+(:func:`declare_config`, read-only: a running loop cannot change them, so a ``set_parameters``
+is refused with the reason), build their ROS-free core from it, wire subscriptions to the core,
+encode what the core returns and publish it. Lock-step: nodes compute in subscription
+callbacks and copy the sample's stamp; there is no loop timer. Every node class takes rclpy's
+usual keyword arguments (``context``, ``parameter_overrides``, ...), so several nodes can run in
+one process on one executor (tests do); :func:`run_node` is the process main.
+
+Exit codes of the product's processes (one table, docs/operation.md): 0 ok or a clean external
+shutdown, 1 run failed (the orchestrator), 2 bad configuration or usage, 3 malformed or
+non-finite loop data or a protocol violation, 4 a loop topic went silent or start-up timed
+out, 130 interrupted (the orchestrator, on Ctrl-C).
 """
 from __future__ import annotations
 
@@ -21,13 +28,16 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rcl_interfaces.msg import ParameterType
 
 from hsv_msgs_py import config as C
+from hsv_msgs_py import status
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.rosenv import ignore_stop_signals
 
 EXIT_OK = 0
-EXIT_CONFIG = 2      # bad parameter / scenario value
+EXIT_FAILED = 1      # the run failed (orchestrator)
+EXIT_CONFIG = 2      # bad parameter / scenario value / usage
 EXIT_LOOP = 3        # malformed or non-finite loop data, protocol violation
 EXIT_WATCHDOG = 4    # a loop topic went silent / start-up timed out
+EXIT_INTERRUPTED = 130   # Ctrl-C / SIGTERM of the orchestrator
 
 
 class NodeFailure(RuntimeError):
@@ -60,17 +70,22 @@ def _leaves(cls: type, prefix: str = '') -> list[tuple[str, Any, C.FieldSpec | N
 
 
 def _descriptor(name: str, hint: Any, spec: C.FieldSpec | None) -> ParameterDescriptor:
-    desc = ParameterDescriptor(name=name)
+    desc = ParameterDescriptor(name=name, read_only=True)
     if spec is not None:
         desc.description = f'{spec.doc} [{spec.unit or "-"}]; allowed {spec.allowed()}'
-        closed = (spec.lo is not None and spec.hi is not None and not spec.lo_open
-                  and not spec.hi_open)
-        if closed and hint is float:
-            desc.floating_point_range = [FloatingPointRange(
-                from_value=float(spec.lo), to_value=float(spec.hi), step=0.0)]
-        elif closed and hint is int:
-            desc.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi),
-                                               step=1)]
+        desc.additional_constraints = f'allowed {spec.allowed()}; fixed for the run (read-only)'
+        # ROS ranges are closed; a half-open or one-sided range gets its finite end(s), the
+        # open end being checked by the config dataclass (with a one-line error).
+        if spec.lo is not None or spec.hi is not None:
+            if hint is float:
+                lo = float(spec.lo) if spec.lo is not None else -1.7976931348623157e308
+                hi = float(spec.hi) if spec.hi is not None else 1.7976931348623157e308
+                desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi,
+                                                                step=0.0)]
+            elif hint is int:
+                lo = int(spec.lo) if spec.lo is not None else -(2 ** 63)
+                hi = int(spec.hi) if spec.hi is not None else 2 ** 63 - 1
+                desc.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
     if typing.get_origin(hint) is tuple:
         desc.type = _ARRAY_TYPES[typing.get_args(hint)[0]]
     else:
@@ -92,14 +107,21 @@ def declare_config(node: Node, cls: type) -> Any:
             param = node.declare_parameter(name, value, desc)
         except Exception as exc:  # rclpy: InvalidParameterValueException, type mismatch ...
             allowed = spec.allowed() if spec else 'see the descriptor'
+            given = getattr(node, '_parameter_overrides', {}).get(name)
+            if given is not None and spec is not None:   # say it as the config check does
+                raise NodeFailure(f'parameter {name} = {given.value!r} is out of range: '
+                                  f'allowed {allowed}', EXIT_CONFIG) from None
             raise NodeFailure(f'parameter {name}: {_first_line(exc)} (allowed {allowed})',
                               EXIT_CONFIG) from None
         v = param.value
         values[name] = tuple(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist') else v
     try:
-        return C.from_flat(cls, values)
+        cfg = C.from_flat(cls, values)
     except C.ConfigError as exc:
         raise NodeFailure(f'parameter {exc}', EXIT_CONFIG) from None
+    node.get_logger().info('parameters: ' + ', '.join(
+        f'{k}={v!r}' for k, v in C.flatten(cfg).items() if not isinstance(v, str) or len(v) < 80))
+    return cfg
 
 
 def _first_line(exc: BaseException) -> str:
@@ -120,6 +142,7 @@ class ReadyGate:
                  on_ready: Callable[[], None] | None = None) -> None:
         from std_msgs.msg import String
 
+        self._node = node
         self._pubs = list(publishers)
         self._subs = list(subscriptions)
         self._on_ready = on_ready
@@ -145,6 +168,9 @@ class ReadyGate:
             return
         self.ready = True
         self._ready_pub.publish(self._msg)
+        self._node.get_logger().info(f'ready: all endpoints matched, announced '
+                                     f'{self._msg.data!r} on {T.READY.name}')
+        status.report('ready', role=self._msg.data)
         if self._on_ready is not None:
             self._on_ready()
 
@@ -184,7 +210,8 @@ def loop_qos() -> Any:
 class HsvNode(Node):
     """A node whose callbacks never raise: failures and completion are flags :func:`run_node`
     checks between events (an exception escaping an rclpy callback prints a FATAL traceback,
-    and the EventsExecutor cannot be stopped from inside a callback)."""
+    and the EventsExecutor cannot be stopped from inside a callback). Keyword arguments go to
+    rclpy's ``Node`` (``context``, ``parameter_overrides``, ``namespace`` ...)."""
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
@@ -193,12 +220,11 @@ class HsvNode(Node):
 
     def fail(self, message: str, code: int = EXIT_LOOP) -> None:
         if self.failure is None:
-            ignore_stop_signals()
             self.failure = NodeFailure(message, code)
+            self.get_logger().error(message)
 
     def finish(self) -> None:
-        """The node's job is done: stop spinning and exit 0 (signals are ignored from now)."""
-        ignore_stop_signals()
+        """The node's job is done: stop spinning and exit 0."""
         self.finished = True
 
     def guard(self, fn: Callable[..., None]) -> Callable[..., None]:
@@ -221,7 +247,45 @@ class HsvNode(Node):
         """Release resources on every exit path (override)."""
 
 
-def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None,
+class LoopInputs:
+    """The three inputs of a controller, paired by stamp: for a user's controller node.
+
+    Subscribes (loop QoS, serialized) to ``hsv/reference``, ``hsv/measured`` and
+    ``hsv/eso/estimate`` and calls ``on_sample(t_ns, reference, measured, estimate)`` once all
+    three of stamp t_k are in, with ``reference`` = (φ_r, φ̇_r, φ̈_r), ``measured`` = (t_ns, φ, ω,
+    applied fin, fin rate) and ``estimate`` = (x̂1, x̂2, f̂, b0). ``subscriptions`` are for the
+    :class:`ReadyGate` (one publisher each).
+    """
+
+    def __init__(self, node: HsvNode, on_sample: Callable[..., None]) -> None:
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import JointTrajectory
+
+        self.sync = StampSync(('reference', 'measured', 'estimate'), on_sample)
+        qos = loop_qos()
+        self.subscriptions = [
+            node.create_subscription(JointTrajectory, T.REFERENCE.name,
+                                     node.guard(self._on_reference), qos, raw=True),
+            node.create_subscription(JointState, T.MEASURED.name,
+                                     node.guard(self._on_measured), qos, raw=True),
+            node.create_subscription(JointState, T.ESTIMATE.name,
+                                     node.guard(self._on_estimate), qos, raw=True),
+        ]
+
+    def _on_reference(self, raw: bytes) -> None:
+        t_ns, ref = T.reference_from_raw(raw)
+        self.sync.put('reference', T.REFERENCE.name, t_ns, ref)
+
+    def _on_measured(self, raw: bytes) -> None:
+        m = T.measured_from_raw(raw)
+        self.sync.put('measured', T.MEASURED.name, m[0], m)
+
+    def _on_estimate(self, raw: bytes) -> None:
+        t_ns, est = T.named_from_raw(T.ESTIMATE, raw, T.ESTIMATE_FIELDS)
+        self.sync.put('estimate', T.ESTIMATE.name, t_ns, est)
+
+
+def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
              name: str = 'node') -> int:
     """The Jazzy main: init, spin an EventsExecutor, clean exit on Ctrl-C / SIGTERM.
 
@@ -243,6 +307,7 @@ def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None,
     try:
         node = factory()
         name = node.get_name()
+        node.get_logger().info('started')
         executor = EventsExecutor()
         executor.add_node(node)
         while rclpy.ok() and node.failure is None and not node.finished:
@@ -268,6 +333,9 @@ def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None,
         # closing (a bag being written is only readable once close() has finished).
         ignore_stop_signals()
         if node is not None:
+            node.get_logger().info('stopping: ' + ('failed' if node.failure else
+                                                   'finished' if node.finished else
+                                                   'shut down'))
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
@@ -276,6 +344,7 @@ def run_node(factory: Callable[[], HsvNode], args: Sequence[str] | None = None,
     if node is None:
         name = _node_name(args, name)
     print(f'{name}: error: {failure}', file=sys.stderr, flush=True)
+    status.report('failed', reason=str(failure), code=failure.code)
     return failure.code
 
 

@@ -1,18 +1,19 @@
 """``hsv-trim``: print the trim point and, with ``--schedule``, the design (a4) schedule.
 
     hsv-trim --altitude-m 33528 --speed-mps 4590 [--flight-path-deg 0]
-             [--earth flat|spherical] [--schedule [--transition-s 10] [--duration-s 150]]
+             [--earth flat|spherical] [--schedule [--transition-s 10]]
 
-The schedule is taken along the nominal trajectory of the smooth reentry reference of
-``hsv_reference.profiles.reentry_profile`` (φ0 = trim pitch). Bad inputs: one line on stderr,
-exit code 2.
+The schedule is taken along the nominal trajectory of the reentry reference of
+``hsv_reference.profiles.reentry_profile`` (φ0 = the nominal trim pitch, T_r = --transition-s),
+exactly as a scenario's design schedule is computed. Bad inputs: one line on stderr, exit
+code 2.
 """
 from __future__ import annotations
 
 import argparse
 import math
 import sys
-from typing import Callable, Sequence
+from typing import Sequence
 
 __all__ = ['main']
 
@@ -40,36 +41,7 @@ def _parser() -> argparse.ArgumentParser:
                    help='also print the a4 schedule along the nominal reentry trajectory')
     p.add_argument('--transition-s', type=float, default=10.0,
                    help='reference transition time T_r [s] (10 smooth, 1 abrupt)')
-    p.add_argument('--duration-s', type=float, default=150.0, help='schedule horizon [s]')
     return p
-
-
-def _fallback_reentry_reference(phi0_rad: float, transition_s: float) -> Callable[[float], float]:
-    """The note's reentry pitch reference (used only when hsv_reference is missing)."""
-    def smooth_step(t: float, t0: float) -> float:
-        x = min(1.0, max(0.0, (t - t0) / transition_s))
-        return 0.5 - 0.5 * math.cos(math.pi * x)
-
-    def pitch_ref_rad(t: float) -> float:
-        phi = (phi0_rad + math.radians(3.0) * smooth_step(t, 20.0)
-               - math.radians(5.0) * smooth_step(t, 60.0)
-               + math.radians(2.0) * smooth_step(t, 100.0))
-        if t >= 120.0:
-            phi += math.radians(1.5) * math.sin(2.0 * math.pi * (t - 120.0) / 15.0)
-        return phi
-    return pitch_ref_rad
-
-
-def _reference(phi0_rad: float, transition_s: float) -> Callable[[float], float]:
-    try:
-        from hsv_reference.profiles import reentry_profile
-    except ImportError as exc:
-        print(f'{_PROG}: note: hsv_reference.profiles.reentry_profile is not available ({exc}); '
-              'using the built-in copy of the reentry reference of hsv-model.md',
-              file=sys.stderr)
-        return _fallback_reentry_reference(phi0_rad, transition_s)
-    profile = reentry_profile(phi0_rad, transition_s)
-    return lambda t: profile.sample(t)[0]
 
 
 def _print_trim(tp, coeffs, out) -> None:
@@ -129,12 +101,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                   file=sys.stderr)
         if args.schedule:
             from hsv_plant.schedule import DesignConfig, DesignSchedule
-            from hsv_plant.simulator import InitialCondition
-            initial = InitialCondition(altitude_m=tp.altitude_m, speed_mps=tp.speed_mps,
-                                       flight_path_deg=args.flight_path_deg)
-            schedule = DesignSchedule(DesignConfig(), initial,
-                                      _reference(tp.pitch_rad, args.transition_s),
-                                      earth=args.earth, duration_s=args.duration_s)
+            from hsv_reference.profiles import reentry_profile
+            design = DesignConfig(altitude_m=tp.altitude_m, speed_mps=tp.speed_mps,
+                                  flight_path_deg=args.flight_path_deg)
+            profile = reentry_profile(tp.pitch_rad, args.transition_s)
+            schedule = DesignSchedule(design, lambda t: profile.sample(t).phi_rad,
+                                      earth=args.earth)
             _print_schedule(schedule, args.transition_s, sys.stdout)
     except (_UsageError, ValueError) as exc:
         print(f'{_PROG}: error: ' + ' '.join(str(exc).split()), file=sys.stderr)  # one line

@@ -1,20 +1,20 @@
-"""The plant step both the ROS plant node and the offline runner call (ROS-free).
+"""The plant step the ROS plant node calls (ROS-free): kernel calls in, values out.
 
-Per sample k the core publishes, in this order, ``/clock`` = t_k, ``hsv/true_state`` and
-``hsv/measured`` (all stamped t_k), then waits for the fin command stamped t_k, applies σ(δ)δ
-(eq. 9) with a zero-order hold and integrates eqs. (1)-(2) to t_k+1 (:class:`PlantSimulator`).
+Per sample k the node publishes ``hsv/measured`` and ``hsv/true_state`` (stamped t_k), then
+``/clock`` = t_k; it waits for the fin command stamped t_k, and :meth:`PlantCore.apply` holds it
+over [t_k, t_k+1] (limited by σ(δ)δ, eq. 9) and integrates eqs. (1)-(2) to t_k+1 with the plant
+kernels (:class:`~hsv_plant.simulator.PlantSimulator`). The offline runner runs the same
+kernels in its compiled loop.
 """
 from __future__ import annotations
 
 import dataclasses
-import operator
-from typing import NamedTuple
 
 from hsv_msgs_py import topics as T
+from hsv_msgs_py.b0 import B0Config, compile_b0
 from hsv_msgs_py.config import param, validate
 
 from hsv_plant.dynamics import PlantConfig
-from hsv_plant.schedule import B0Schedule
 from hsv_plant.simulator import InitialCondition, PlantSample, PlantSimulator
 
 
@@ -27,30 +27,24 @@ class PlantNodeConfig:
                               lo=0.0, lo_open=True, hi=1e5)
     initial: InitialCondition = param(InitialCondition(), doc='initial flight condition')
     plant: PlantConfig = param(PlantConfig(), doc='vehicle model options')
-    b0: B0Schedule = param(B0Schedule(), doc='b0 used to report the true lumped disturbance')
-    # Start-up wiring of the node (the core ignores these).
+    b0: B0Config = param(B0Config(), doc='b0 used to report the true lumped disturbance')
+    # Start-up wiring and pacing of the node (the core ignores these).
     wait_for_roles: str = param('reference,eso,controller,recorder', doc='comma-separated roles '
                                 'that must announce ready on hsv/run/ready before sample 0')
     measured_subscribers: int = param(len(T.MEASURED.subscribers), doc='subscriptions '
                                       'hsv/measured must have before the start', lo=0, hi=100)
     startup_timeout_s: float = param(60.0, unit='s', doc='wall time allowed for start-up',
                                      lo=1.0, hi=3600.0)
+    clock_every: int = param(1, doc='publish /clock every N samples (1: every sample; '
+                             'run.sh --clock-rate HZ sets sample_rate / HZ)', lo=1,
+                             hi=1_000_000)
+    real_time_factor: float = param(0.0, doc='pace the loop on the wall clock: 1.0 = real '
+                                    'time, 2.0 twice as fast, 0 = as fast as possible', lo=0.0,
+                                    hi=1e6)
 
     def __post_init__(self) -> None:
         validate(self)
         T.check_timing(self.sample_rate_hz, self.duration_s)
-
-
-_TRUE_STATE = operator.attrgetter(*T.TRUE_STATE_FIELDS)
-
-
-class PlantOutputs(NamedTuple):
-    k: int
-    t_ns: int
-    sample: PlantSample
-    clock_raw: bytes
-    true_state_raw: bytes
-    measured_raw: bytes
 
 
 class PlantCore:
@@ -59,9 +53,9 @@ class PlantCore:
     def __init__(self, cfg: PlantNodeConfig) -> None:
         self.cfg = cfg
         self.period_ns = T.sample_time_ns(cfg.sample_rate_hz)
-        self.final_step = round(cfg.duration_s * T.NS_PER_S / self.period_ns)
+        self.final_step = T.final_step(cfg.duration_s, self.period_ns)
         self.sim = PlantSimulator(cfg.plant, T.seconds(self.period_ns), cfg.initial,
-                                  b0_fn=cfg.b0.b0)
+                                  b0=compile_b0(cfg.b0))
         self._warned = 0
 
     @property
@@ -77,14 +71,9 @@ class PlantCore:
         """True once the final sample's outputs exist (no further step is taken)."""
         return self.sim.k >= self.final_step
 
-    def outputs(self) -> PlantOutputs:
-        s = self.sim.sample()
-        t_ns = self.t_ns
-        return PlantOutputs(
-            s.k, t_ns, s, T.CLOCK_CODEC.encode(t_ns),
-            T.TRUE_STATE_CODEC.encode(t_ns, _TRUE_STATE(s)),
-            T.MEASURED_CODEC.encode(t_ns, (s.pitch_measured_rad, s.fin_applied_rad),
-                                    (s.pitch_rate_measured_radps, s.fin_rate_radps)))
+    def outputs(self) -> PlantSample:
+        """The sample at t_k (measured values, true state, the true lumped disturbance)."""
+        return self.sim.sample()
 
     def apply(self, fin_cmd_rad: float) -> None:
         """Hold ``fin_cmd_rad`` (saturated by the plant) over [t_k, t_k+1] and integrate."""

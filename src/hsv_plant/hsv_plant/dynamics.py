@@ -1,4 +1,8 @@
-"""Nonlinear pitch-plane equations of motion: the paper's eq. (1) with the fits of eq. (2).
+"""Nonlinear pitch-plane equations of motion, eq. (1) with the fits of eq. (2): configuration.
+
+The equations are the kernel :func:`hsv_plant.kernels.state_derivative`; this module holds the
+validated :class:`PlantConfig`, :func:`compile_plant` (config -> the kernels' PlantParams, once)
+and a Python face of the derivative with one-line errors (tests, solve_ivp references).
 
 State (index: symbol, unit), the order used everywhere in this package::
 
@@ -26,12 +30,15 @@ import math
 
 from hsv_msgs_py.config import param, validate
 
-from hsv_plant.atmosphere import density_kgpm3
-from hsv_plant.vehicle import WingedCone, aero_coefficients
+from hsv_plant import kernels as K
+from hsv_plant.atmosphere import check_altitude
+from hsv_plant.kernels import PlantParams, disturbance_moment_nm, saturate_fin
+from hsv_plant.vehicle import WingedCone
 
-__all__ = ['PlantConfig', 'PlantParameters', 'state_derivative', 'saturate_fin',
+__all__ = ['PlantConfig', 'PlantParams', 'compile_plant', 'state_derivative', 'saturate_fin',
            'disturbance_moment_nm', 'dynamic_pressure_pa', 'STATE_NAMES', 'IDX_SPEED',
-           'IDX_FLIGHT_PATH', 'IDX_PITCH_RATE', 'IDX_PITCH', 'IDX_ALTITUDE', 'IDX_FIN_ACTUATOR']
+           'IDX_FLIGHT_PATH', 'IDX_PITCH_RATE', 'IDX_PITCH', 'IDX_ALTITUDE', 'IDX_FIN_ACTUATOR',
+           'status_message']
 
 STATE_NAMES = ('speed_mps', 'flight_path_rad', 'pitch_rate_radps', 'pitch_rad', 'altitude_m',
                'fin_actuator_rad')
@@ -86,68 +93,31 @@ class PlantConfig:
         return math.radians(self.rate_noise_std_degps)
 
 
-@dataclasses.dataclass(frozen=True, slots=True)
-class PlantParameters:
-    """Numbers :func:`state_derivative` reads, resolved once from config and vehicle."""
-
-    vehicle: WingedCone
-    mass_kg: float                        # plant m = nominal × mass_scale
-    inertia_kgm2: float                   # plant J_z = nominal × inertia_scale
-    spherical: bool
-    fin_limit_rad: float
-    actuator_time_constant_s: float
-    actuator_rate_limit_radps: float      # math.inf when off
-    disturbance_amplitude_nm: float
-    disturbance_frequency_radps: float
-    disturbance_phase_rad: float
-    # Derived once for the hot path (copies of vehicle constants and reciprocals).
-    half_area_m2: float = 0.0
-    chord_m: float = 0.0
-    g_mps2: float = 0.0
-    earth_radius_m: float = 0.0
-    mu_m3ps2: float = 0.0
-    inv_mass_per_kg: float = 0.0
-    inv_inertia_per_kgm2: float = 0.0
-
-    def __post_init__(self) -> None:
-        veh = self.vehicle
-        for name, value in (('half_area_m2', 0.5 * veh.area_m2), ('chord_m', veh.chord_m),
-                            ('g_mps2', veh.g_mps2), ('earth_radius_m', veh.earth_radius_m),
-                            ('mu_m3ps2', veh.mu_m3ps2), ('inv_mass_per_kg', 1.0 / self.mass_kg),
-                            ('inv_inertia_per_kgm2', 1.0 / self.inertia_kgm2)):
-            object.__setattr__(self, name, value)
-
-    @classmethod
-    def from_config(cls, config: PlantConfig, vehicle: WingedCone = WingedCone()
-                    ) -> 'PlantParameters':
-        rate = config.actuator_rate_limit_radps
-        return cls(vehicle=vehicle,
-                   mass_kg=vehicle.mass_kg * config.mass_scale,
-                   inertia_kgm2=vehicle.inertia_kgm2 * config.inertia_scale,
-                   spherical=config.earth == 'spherical',
-                   fin_limit_rad=config.fin_limit_rad,
-                   actuator_time_constant_s=config.actuator_time_constant_s,
-                   actuator_rate_limit_radps=rate if rate > 0.0 else math.inf,
-                   disturbance_amplitude_nm=config.disturbance_amplitude_nm,
-                   disturbance_frequency_radps=config.disturbance_frequency_radps,
-                   disturbance_phase_rad=config.disturbance_phase_rad)
-
-
-def saturate_fin(fin_rad: float, limit_rad: float) -> float:
-    """σ(δ)δ of the paper's eq. (9): the fin clipped to [−limit, +limit]."""
-    if fin_rad > limit_rad:
-        return limit_rad
-    if fin_rad < -limit_rad:
-        return -limit_rad
-    return fin_rad
-
-
-def disturbance_moment_nm(t_s: float, p: PlantParameters) -> float:
-    """External pitch moment M_gz(t) = A sin(ω_d t + phase) of the paper's eq. (1)."""
-    if p.disturbance_amplitude_nm == 0.0:
-        return 0.0
-    return p.disturbance_amplitude_nm * math.sin(p.disturbance_frequency_radps * t_s
-                                                 + p.disturbance_phase_rad)
+def compile_plant(config: PlantConfig, sample_time_s: float = 1.0,
+                  vehicle: WingedCone = WingedCone()) -> PlantParams:
+    """The kernels' :class:`PlantParams` of ``config`` at sample time T (SI, resolved once)."""
+    if config.actuator_time_constant_s > 0.0:
+        actuator = K.ACT_LAG
+    elif config.actuator_rate_limit_degps > 0.0:
+        actuator = K.ACT_RATE
+    else:
+        actuator = K.ACT_IDEAL
+    rate = config.actuator_rate_limit_radps
+    mass = vehicle.mass_kg * config.mass_scale
+    inertia = vehicle.inertia_kgm2 * config.inertia_scale
+    return PlantParams(
+        mass_kg=float(mass), inertia_kgm2=float(inertia), inv_mass_per_kg=1.0 / mass,
+        inv_inertia_per_kgm2=1.0 / inertia, half_area_m2=0.5 * vehicle.area_m2,
+        chord_m=vehicle.chord_m, fin_slope_per_rad=vehicle.fin_moment_slope_per_rad,
+        g_mps2=vehicle.g_mps2, earth_radius_m=vehicle.earth_radius_m,
+        mu_m3ps2=vehicle.mu_m3ps2, spherical=config.earth == 'spherical',
+        fin_limit_rad=float(config.fin_limit_rad), actuator=actuator,
+        tau_s=float(config.actuator_time_constant_s),
+        rate_limit_radps=float(rate) if rate > 0.0 else math.inf,
+        disturbance_amplitude_nm=float(config.disturbance_amplitude_nm),
+        disturbance_frequency_radps=float(config.disturbance_frequency_radps),
+        disturbance_phase_rad=float(config.disturbance_phase_rad),
+        sample_time_s=float(sample_time_s), substeps=int(config.substeps))
 
 
 def dynamic_pressure_pa(rho_kgpm3: float, speed_mps: float) -> float:
@@ -155,62 +125,47 @@ def dynamic_pressure_pa(rho_kgpm3: float, speed_mps: float) -> float:
     return 0.5 * rho_kgpm3 * speed_mps * speed_mps
 
 
-def _reject(state: tuple[float, ...], fin_rad: float) -> None:
-    for name, value in zip(STATE_NAMES, state):
+def status_message(status: int, what: str) -> str:
+    """One line for a non-zero kernel status (``what`` says where, e.g. 'at t = 1.23 s')."""
+    reasons = []
+    if status & K.STATUS_FIN_NOT_FINITE:
+        reasons.append('the fin input is not a finite number')
+    if status & K.STATUS_STATE_NOT_FINITE:
+        reasons.append('the state is not finite')
+    if status & K.STATUS_SPEED_NOT_POSITIVE:
+        reasons.append('the speed is not positive')
+    if status & K.STATUS_ALTITUDE_RANGE:
+        from hsv_plant.atmosphere import ALTITUDE_RANGE_M
+        reasons.append('the altitude left the US Standard Atmosphere 1976 table '
+                       f'[{ALTITUDE_RANGE_M[0]:g}, {ALTITUDE_RANGE_M[1]:g}] m')
+    if status & K.STATUS_NO_TRIM:
+        reasons.append('no trim found')
+    return f'plant {what}: ' + '; '.join(reasons or [f'status {status}'])
+
+
+def state_derivative(t_s: float, state: tuple[float, ...], fin_rad: float,
+                     p: PlantParams) -> tuple[float, ...]:
+    """d(state)/dt of eq. (1) (the kernel) for the fin input held over the sample.
+
+    ``state`` is the 5-tuple (V, θ, ω, φ, h) with an ideal or rate-limited actuator
+    (``fin_rad`` is the fin, limited here), or the 6-tuple with the actuator output δ_a last
+    for the lag model (``fin_rad`` is the command driving it). Returns a tuple of the same
+    length. Raises ValueError (one line) for a non-finite state or fin or V <= 0, and
+    :class:`~hsv_plant.atmosphere.AtmosphereRangeError` for an altitude outside the atmosphere.
+    """
+    lag = p.actuator == K.ACT_LAG
+    if len(state) != (6 if lag else 5):
+        raise ValueError(f'a plant state has {6 if lag else 5} values with this actuator, '
+                         f'got {len(state)}')
+    x = [float(v) for v in state]
+    for name, value in zip(STATE_NAMES, x):
         if not math.isfinite(value):
             raise ValueError(f'plant state {name} = {value!r} is not finite')
     if not math.isfinite(fin_rad):
         raise ValueError(f'fin input {fin_rad!r} rad is not finite')
-    raise ValueError(f'plant speed_mps = {state[IDX_SPEED]!r} must be positive')
-
-
-def state_derivative(t_s: float, state: tuple[float, ...], fin_rad: float,
-                     p: PlantParameters) -> tuple[float, ...]:
-    """d(state)/dt of eq. (1) at time t for the fin input held over the sample.
-
-    ``state`` is the 5-tuple (V, θ, ω, φ, h) with an ideal actuator (``fin_rad`` is then the
-    fin, limited here), or the 6-tuple with the actuator output δ_a last (``fin_rad`` is then the
-    command, limited here, that drives the first-order lag). Returns a tuple of the same length.
-    Raises ValueError for a non-finite state or fin or V <= 0, and
-    :class:`~hsv_plant.atmosphere.AtmosphereRangeError` for an altitude outside the atmosphere.
-    """
-    lim = p.fin_limit_rad
-    if len(state) == 5:
-        speed, theta, omega, phi, h = state
-        fin = fin_cmd = saturate_fin(fin_rad, lim)
-        check = speed + theta + omega + phi + h + fin_rad
-    else:
-        speed, theta, omega, phi, h, fin_act = state
-        fin_cmd = saturate_fin(fin_rad, lim)
-        fin = saturate_fin(fin_act, lim)
-        check = speed + theta + omega + phi + h + fin_act + fin_rad
-    if not (math.isfinite(check) and speed > 0.0):     # one test for the whole state
-        _reject(state, fin_rad)
-
-    q_s = p.half_area_m2 * density_kgpm3(h) * speed * speed          # q̄ S, q̄ = ½ ρ V²
-    c_lift, c_drag, c_moment = aero_coefficients(phi - theta, fin, omega, speed, p.vehicle)
-    sin_t = math.sin(theta)
-    if p.spherical:
-        r = p.earth_radius_m + h
-        g = p.mu_m3ps2 / (r * r)
-        g_net = g - speed * speed / r
-    else:
-        g = g_net = p.g_mps2
-    moment = q_s * p.chord_m * c_moment                                 # M_z
-    if p.disturbance_amplitude_nm != 0.0:
-        moment += disturbance_moment_nm(t_s, p)                         # + M_gz
-    speed_dot = -q_s * c_drag * p.inv_mass_per_kg - g * sin_t
-    theta_dot = (q_s * c_lift * p.inv_mass_per_kg - g_net * math.cos(theta)) / speed
-    omega_dot = moment * p.inv_inertia_per_kgm2
-    if len(state) == 5:
-        return speed_dot, theta_dot, omega_dot, omega, speed * sin_t
-    tau = p.actuator_time_constant_s
-    if tau <= 0.0:
-        raise ValueError('a 6-element plant state needs actuator_time_constant_s > 0')
-    fin_dot = (fin_cmd - fin_act) / tau
-    rate = p.actuator_rate_limit_radps
-    if fin_dot > rate:
-        fin_dot = rate
-    elif fin_dot < -rate:
-        fin_dot = -rate
-    return speed_dot, theta_dot, omega_dot, omega, speed * sin_t, fin_dot
+    if not x[IDX_SPEED] > 0.0:
+        raise ValueError(f'plant speed_mps = {x[IDX_SPEED]!r} must be positive')
+    check_altitude(x[IDX_ALTITUDE])
+    fin_act = x[IDX_FIN_ACTUATOR] if lag else 0.0
+    *d, _status = K.state_derivative(float(t_s), *x[:5], fin_act, float(fin_rad), p)
+    return tuple(d[:6 if lag else 5])

@@ -16,8 +16,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from hsv_plant import kernels as K
 from hsv_plant.atmosphere import density_kgpm3
-from hsv_plant.dynamics import PlantConfig, PlantParameters, dynamic_pressure_pa
+from hsv_plant.dynamics import PlantConfig, compile_plant, dynamic_pressure_pa
 from hsv_plant.vehicle import WingedCone, aero_partials
 
 __all__ = ['LinearCoefficients', 'linear_coefficients', 'fin_effectiveness_radps2']
@@ -53,19 +54,14 @@ def linear_coefficients(altitude_m: float, speed_mps: float, flight_path_rad: fl
                         mass_scale: float = 1.0, inertia_scale: float = 1.0
                         ) -> LinearCoefficients:
     """a1..a7 at (h, V, θ, α, ω); m and J_z scaled as in the plant (nominal by default)."""
-    p = PlantParameters.from_config(PlantConfig(mass_scale=mass_scale,
-                                                inertia_scale=inertia_scale, earth=earth),
-                                    vehicle)
+    p = compile_plant(PlantConfig(mass_scale=mass_scale, inertia_scale=inertia_scale,
+                                  earth=earth), 1.0, vehicle)
     qbar = dynamic_pressure_pa(density_kgpm3(altitude_m), speed_mps)
     q_s = qbar * vehicle.area_m2
     q_s_c = q_s * vehicle.chord_m
     dcl_dalpha, dcm_dalpha, dcm_domega, dcm_dfin = aero_partials(alpha_rad, omega_radps,
                                                                  speed_mps, vehicle)
-    if p.spherical:
-        r = vehicle.earth_radius_m + altitude_m
-        g_net = vehicle.mu_m3ps2 / (r * r) - speed_mps * speed_mps / r
-    else:
-        g_net = vehicle.g_mps2
+    _g, g_net = K.gravity_mps2(p, float(altitude_m), float(speed_mps))
     inertia = p.inertia_kgm2
     return LinearCoefficients(
         a1=q_s_c * dcm_domega / inertia,

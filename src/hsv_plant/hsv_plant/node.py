@@ -2,10 +2,14 @@
 
 Start-up: waits until its own endpoints are matched and every role in ``wait_for_roles`` has
 announced itself on ``hsv/run/ready``, then publishes sample 0. For each ``hsv/fin_cmd``
-stamped with the current t_k it integrates to t_k+1 and publishes the next sample; after the
-final sample it idles until shut down. There is no loop timer.
+stamped with the current t_k it integrates to t_k+1 (:class:`~hsv_plant.core.PlantCore`) and
+publishes the next sample: ``hsv/measured``, ``hsv/true_state``, then ``/clock`` (every
+``clock_every`` samples). With ``real_time_factor`` > 0 it waits on the wall clock until the
+sample is due (1.0 = real time); the rest of the loop is paced by it. After the final sample it
+idles until shut down. There is no loop timer.
 """
-from __future__ import annotations
+if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
+    import hsv_msgs_py.quiet_start         # noqa: F401
 
 import sys
 import time
@@ -20,11 +24,16 @@ from hsv_msgs_py.rosnode import (EXIT_LOOP, EXIT_WATCHDOG, HsvNode, ReadyGate, d
 
 from hsv_plant.core import PlantCore, PlantNodeConfig
 
+_TRUE_STATE = T.TRUE_STATE_FIELDS
+
+
 class PlantNode(HsvNode):
-    def __init__(self) -> None:
-        super().__init__('plant')
-        cfg = declare_config(self, PlantNodeConfig)
+    def __init__(self, cfg: PlantNodeConfig | None = None, **kwargs) -> None:
+        super().__init__('plant', **kwargs)
+        cfg = cfg if cfg is not None else declare_config(self, PlantNodeConfig)
         self.core = PlantCore(cfg)
+        self.clock_every = cfg.clock_every
+        self.pace_s = 1.0 / cfg.real_time_factor if cfg.real_time_factor > 0 else 0.0
         self.clock_pub = self.create_publisher(Clock, T.CLOCK.name, T.qos_profile(T.QOS_CLOCK))
         self.true_pub = self.create_publisher(JointState, T.TRUE_STATE.name, loop_qos())
         self.meas_pub = self.create_publisher(JointState, T.MEASURED.name, loop_qos())
@@ -42,6 +51,7 @@ class PlantNode(HsvNode):
         self.started_wall = time.monotonic()
         self.next_report = self.started_wall + 5.0
         self.running = False
+        self.wall0 = 0.0
 
     def on_ready(self, msg: String) -> None:
         self.waiting.discard(msg.data)
@@ -53,6 +63,7 @@ class PlantNode(HsvNode):
         if self.gate.ready and not self.waiting:
             self.running = True
             self.get_logger().info('all nodes ready: starting at t = 0')
+            self.wall0 = time.monotonic()
             self.publish_sample()
         elif time.monotonic() > self.next_report:
             self.next_report = time.monotonic() + 5.0
@@ -64,12 +75,23 @@ class PlantNode(HsvNode):
                       EXIT_WATCHDOG)
 
     def publish_sample(self) -> None:
-        out = self.core.outputs()
-        self.meas_pub.publish(out.measured_raw)
-        self.true_pub.publish(out.true_state_raw)
-        self.clock_pub.publish(out.clock_raw)
+        s = self.core.outputs()
+        t_ns = self.core.t_ns
+        if self.pace_s:                  # real-time pacing: only the plant waits
+            delay = self.wall0 + T.seconds(t_ns) * self.pace_s - time.monotonic()
+            if delay > 0.0:
+                time.sleep(delay)
+        self.meas_pub.publish(T.MEASURED_CODEC.encode(
+            t_ns, (s.pitch_measured_rad, s.fin_applied_rad),
+            (s.pitch_rate_measured_radps, s.fin_rate_radps)))
+        self.true_pub.publish(T.TRUE_STATE_CODEC.encode(
+            t_ns, tuple(getattr(s, f) for f in _TRUE_STATE)))
+        if s.k % self.clock_every == 0:
+            self.clock_pub.publish(T.CLOCK_CODEC.encode(t_ns))
         for warning in self.core.new_warnings():
             self.get_logger().warning(warning)
+        if self.core.done:
+            self.get_logger().info(f'final sample published (t = {T.seconds(t_ns):g} s)')
 
     def on_fin_cmd(self, raw: bytes) -> None:
         t_ns, fin = T.fin_cmd_from_raw(raw)
@@ -83,9 +105,9 @@ class PlantNode(HsvNode):
         self.publish_sample()
 
 
-def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(PlantNode, args, 'plant'))
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlantNode, args, 'plant')
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

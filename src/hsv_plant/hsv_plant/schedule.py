@@ -2,35 +2,40 @@
 
 The paper tunes its gains at feature points t = 0, 35, 45, 55, 75, 100, 150 s of the reentry
 and interpolates in time (Table 1). Here the NOMINAL trajectory is the translational part of
-eq. (1) (V, θ, h; nominal mass) flown with the pitch exactly on the reference, α = φ_r(t) − θ,
-integrated with solve_ivp (DOP853). At each feature time the moment is trimmed (fin with ω̇ = 0
-at that α, ω = 0, no M_gz) and the coefficients of eqs. (3)-(6) are computed there.
+eq. (1) (V, θ, h) of the **nominal vehicle** (nominal mass and inertia, whatever the plant's
+uncertainty), started at the design condition (``design.altitude_m``, ``speed_mps``,
+``flight_path_deg``; by default the scenario's initial condition) and flown with the pitch
+exactly on the reference, α = φ_r(t) − θ, where the reference starts at the nominal vehicle's
+own trim pitch there (:meth:`DesignSchedule.nominal_trim`). It is integrated with solve_ivp
+(DOP853). At each feature time the moment is trimmed (fin with ω̇ = 0 at that α, ω = 0, no M_gz)
+and the coefficients of eqs. (3)-(6) are computed there (docs/model.md, "Design schedule").
 
-``b0(t, V, h)`` is the ESO's input gain (eq. 15): the scheduled a4 interpolated linearly in time
-(``b0_source: schedule``, constant outside the feature points), or the live
-a4 = q̄ S c̄ c_e / J_z from the measured condition (``b0_source: live``), with nominal J_z.
-:class:`B0Schedule` carries the same b0 as plain parameters (feature times and a4 values), for a
-node that receives it as ROS parameters; :meth:`DesignSchedule.b0_schedule` exports it.
+So the schedule is a design product that knows nothing of the true plant: a heavier plant trims
+at a higher pitch, its run's reference starts there (so the run starts in equilibrium), but its
+observer and controllers keep the b0 the nominal design gave them. The nominal trajectory is
+always integrated to the last feature time, whatever the run's duration, so a run of any length
+is exactly the same-length prefix of a longer one.
+
+:meth:`DesignSchedule.b0_config` exports b0 as data (:class:`hsv_msgs_py.b0.B0Config`): a4 at the
+feature times (``b0_source: schedule``) or the live a4 = q̄ S c̄ c_e / J_z (``b0_source: live``).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
-from bisect import bisect_right
-from typing import Callable, NamedTuple, Sequence
+from typing import Callable, NamedTuple
 
-from scipy.integrate import solve_ivp
+from hsv_msgs_py.b0 import B0Config
+from hsv_msgs_py.config import ConfigError, param, strictly_increasing, validate
 
-from hsv_msgs_py.config import ConfigError, param, validate
-
-from hsv_plant.atmosphere import density_and_speed_of_sound, density_kgpm3
-from hsv_plant.dynamics import PlantConfig, PlantParameters, dynamic_pressure_pa, state_derivative
+from hsv_plant import kernels as K
+from hsv_plant.atmosphere import ALTITUDE_RANGE_M, density_and_speed_of_sound
+from hsv_plant.dynamics import PlantConfig, compile_plant, dynamic_pressure_pa, status_message
 from hsv_plant.linearize import LinearCoefficients, fin_effectiveness_radps2, linear_coefficients
-from hsv_plant.simulator import InitialCondition
-from hsv_plant.trim import moment_trim_fin_rad
+from hsv_plant.trim import TrimPoint, moment_trim_fin_rad, trim
 from hsv_plant.vehicle import WingedCone
 
-__all__ = ['DesignConfig', 'DesignSchedule', 'ScheduleRow', 'B0Schedule']
+__all__ = ['DesignConfig', 'DesignSchedule', 'ScheduleRow']
 
 _RTOL = 1e-10                    # nominal trajectory tolerances (V, θ, h)
 _ATOL = (1e-7, 1e-12, 1e-6)
@@ -39,24 +44,27 @@ _MAX_STEP_S = 0.5                # do not step over a 1 s "abrupt" reference tra
 
 @dataclasses.dataclass(frozen=True)
 class DesignConfig:
-    """Controller design schedule (YAML section ``design:``)."""
+    """Controller design schedule (YAML ``design:``)."""
 
     b0_source: str = param('schedule', doc="ESO input gain: 'schedule' (a4 at the feature "
                                            "points, interpolated in time) or 'live' (a4 from "
                                            'the live q-bar)', choices=('schedule', 'live'))
     feature_times_s: tuple[float, ...] = param((0.0, 35.0, 45.0, 55.0, 75.0, 100.0, 150.0),
                                                unit='s', doc='feature points of the schedule '
-                                               '(paper Table 1), increasing', lo=0.0)
+                                               '(paper Table 1), strictly increasing', lo=0.0)
+    altitude_m: float = param(33528.0, unit='m', doc='start of the nominal trajectory '
+                              '(default: initial.altitude_m)', lo=ALTITUDE_RANGE_M[0],
+                              hi=ALTITUDE_RANGE_M[1])
+    speed_mps: float = param(4590.0, unit='m/s', doc='start of the nominal trajectory '
+                             '(default: initial.speed_mps)', lo=0.0, lo_open=True)
+    flight_path_deg: float = param(0.0, unit='deg', doc='start of the nominal trajectory '
+                                   '(default: initial.flight_path_deg)', lo=-90.0, hi=90.0)
 
     def __post_init__(self) -> None:
         validate(self)
-        times = self.feature_times_s
-        if not times:
+        if not self.feature_times_s:
             raise ConfigError('feature_times_s = () must hold at least one time')
-        for a, b in zip(times[:-1], times[1:]):
-            if not b > a:
-                raise ConfigError(f'feature_times_s = {list(times)!r} must be strictly '
-                                  'increasing')
+        strictly_increasing('feature_times_s', self.feature_times_s)
 
 
 class ScheduleRow(NamedTuple):
@@ -73,100 +81,46 @@ class ScheduleRow(NamedTuple):
     coefficients: LinearCoefficients
 
 
-def _interp(ts: Sequence[float], ys: Sequence[float], t: float) -> float:
-    """Piecewise-linear in t, constant outside [ts[0], ts[-1]]."""
-    if t <= ts[0]:
-        return ys[0]
-    if t >= ts[-1]:
-        return ys[-1]
-    i = bisect_right(ts, t) - 1
-    w = (t - ts[i]) / (ts[i + 1] - ts[i])
-    return ys[i] + w * (ys[i + 1] - ys[i])
-
-
-def _live_a4(speed_mps: float, altitude_m: float, vehicle: WingedCone) -> float:
-    return fin_effectiveness_radps2(dynamic_pressure_pa(density_kgpm3(altitude_m), speed_mps),
-                                    vehicle)
-
-
-_NOMINAL_VEHICLE = WingedCone()
-# a4 at the default design point (33 528 m, 4590 m/s): the constant b0 of a default B0Schedule.
-_DESIGN_POINT_A4_RADPS2 = round(_live_a4(4590.0, 33_528.0, _NOMINAL_VEHICLE), 6)
-
-
-@dataclasses.dataclass(frozen=True)
-class B0Schedule:
-    """The ESO's input gain b0 = a4 as parameters (for a node; no trajectory inside).
-
-    ``source: schedule``: a4 interpolated linearly in time between ``feature_times_s`` (constant
-    outside); ``source: live``: a4 = q̄ S c̄ c_e / J_z from the live (V, h), nominal vehicle.
-    Build the scheduled values with :meth:`DesignSchedule.b0_schedule`; the default is the
-    constant a4 of the default design point.
-    """
-
-    source: str = param('schedule', doc="'schedule' (a4 of the feature points, interpolated in "
-                                        "time) or 'live' (a4 from the live q-bar)",
-                        choices=('schedule', 'live'))
-    feature_times_s: tuple[float, ...] = param((0.0,), unit='s', doc='times of the a4 values, '
-                                               'increasing', lo=0.0)
-    a4_radps2: tuple[float, ...] = param((_DESIGN_POINT_A4_RADPS2,), unit='1/s^2',
-                                         doc='a4 at the feature times', lo=0.0, lo_open=True)
-
-    def __post_init__(self) -> None:
-        validate(self)
-        times = self.feature_times_s
-        if not times or len(times) != len(self.a4_radps2):
-            raise ConfigError(f'feature_times_s ({len(times)} values) and a4_radps2 '
-                              f'({len(self.a4_radps2)} values) must be non-empty and of equal '
-                              'length')
-        for a, b in zip(times[:-1], times[1:]):
-            if not b > a:
-                raise ConfigError(f'feature_times_s = {list(times)!r} must be strictly '
-                                  'increasing')
-
-    def b0(self, t_s: float, speed_mps: float, altitude_m: float) -> float:
-        """b0 [1/s²] at time t and the live condition (V, h) (the latter used only if live)."""
-        if self.source == 'live':
-            return _live_a4(speed_mps, altitude_m, _NOMINAL_VEHICLE)
-        return _interp(self.feature_times_s, self.a4_radps2, t_s)
-
-
 class DesignSchedule:
     """Feature-point schedule of a1..a7 and b0 along the nominal trajectory.
 
-    Feature times after ``duration_s`` are not used (a shorter run needs no later points).
-    ``pitch_ref_rad(t)`` is the reference pitch φ_r(t) [rad] (a callable, so this module does
-    not depend on hsv_reference).
+    ``pitch_ref_rad(t)`` is the reference pitch φ_r(t) [rad] of the nominal trajectory, which
+    starts at :meth:`nominal_trim`'s pitch (a callable, so this module does not depend on
+    hsv_reference).
     """
 
-    def __init__(self, design: DesignConfig, initial: InitialCondition,
-                 pitch_ref_rad: Callable[[float], float], vehicle: WingedCone = WingedCone(),
-                 earth: str = 'flat', duration_s: float = 150.0) -> None:
-        if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s)
-                and duration_s >= 0.0):
-            raise ValueError(f'duration_s = {duration_s!r} must be a non-negative number')
-        times = [float(t) for t in design.feature_times_s if t <= duration_s]
-        if not times:
-            raise ValueError(f'no design feature time within the duration {duration_s:g} s '
-                             f'(feature_times_s = {list(design.feature_times_s)!r})')
+    def __init__(self, design: DesignConfig, pitch_ref_rad: Callable[[float], float],
+                 vehicle: WingedCone = WingedCone(), earth: str = 'flat') -> None:
         self.design = design
         self.vehicle = vehicle
         self.earth = earth
-        params = PlantParameters.from_config(PlantConfig(earth=earth), vehicle)   # nominal
+        times = [float(t) for t in design.feature_times_s]
+        params = compile_plant(PlantConfig(earth=earth), 1.0, vehicle)      # nominal vehicle
+        chord, c_e = vehicle.chord_m, vehicle.fin_moment_slope_per_rad
 
         def rhs(t, y):
-            speed, theta, h = y
+            speed, theta, h = (float(v) for v in y)
             alpha = pitch_ref_rad(t) - theta
-            fin = moment_trim_fin_rad(alpha, 0.0, speed, vehicle)
-            d = state_derivative(t, (speed, theta, 0.0, theta + alpha, h), fin, params)
+            fin = K.moment_trim_fin_rad(alpha, 0.0, speed, chord, c_e)
+            d = K.state_derivative(float(t), speed, theta, 0.0, theta + alpha, h, 0.0, fin,
+                                   params)
+            if d[6] != K.STATUS_OK:
+                raise ValueError(status_message(d[6], f'nominal trajectory at t = {t:.3f} s'))
             return d[0], d[1], d[4]
 
-        y0 = (initial.speed_mps, initial.flight_path_rad, initial.altitude_m)
+        y0 = (design.speed_mps, math.radians(design.flight_path_deg), design.altitude_m)
         if times[-1] > 0.0:
-            sol = solve_ivp(rhs, (0.0, times[-1]), y0, method='DOP853', t_eval=times,
-                            rtol=_RTOL, atol=_ATOL, max_step=_MAX_STEP_S)
+            from scipy.integrate import solve_ivp
+
+            try:
+                sol = solve_ivp(rhs, (0.0, times[-1]), y0, method='DOP853', t_eval=times,
+                                rtol=_RTOL, atol=_ATOL, max_step=_MAX_STEP_S)
+            except ValueError as exc:
+                raise ValueError(f'design schedule: {exc} (the schedule is integrated to the '
+                                 f'last feature time, {times[-1]:g} s)') from None
             if sol.status != 0:
-                raise ValueError(f'nominal trajectory integration failed: {sol.message}')
+                raise ValueError(f'design schedule: nominal trajectory integration failed: '
+                                 f'{sol.message}')
             states = [tuple(float(v) for v in sol.y[:, i]) for i in range(len(times))]
         else:
             states = [y0]
@@ -181,37 +135,39 @@ class DesignSchedule:
                 alpha_rad=alpha, fin_trim_rad=moment_trim_fin_rad(alpha, 0.0, speed, vehicle),
                 coefficients=linear_coefficients(h, speed, theta, alpha, 0.0, vehicle, earth)))
         self._rows = tuple(rows)
-        self._times = times
-        self._columns = [[r.coefficients.as_tuple()[i] for r in rows] for i in range(7)]
-        self._a4 = self._columns[3]
-        self._live = design.b0_source == 'live'
+        self._times = tuple(times)
+        self._columns = [tuple(r.coefficients.as_tuple()[i] for r in rows) for i in range(7)]
+
+    @staticmethod
+    def nominal_trim(design: DesignConfig, earth: str = 'flat',
+                     vehicle: WingedCone = WingedCone()) -> TrimPoint:
+        """The nominal vehicle's trim at the design condition (its pitch starts the nominal
+        trajectory's reference)."""
+        return trim(design.altitude_m, design.speed_mps, math.radians(design.flight_path_deg),
+                    vehicle, earth)
 
     @property
     def feature_times_s(self) -> tuple[float, ...]:
-        return tuple(self._times)
+        return self._times
 
-    def a4_at(self, t_s: float) -> float:
-        """Scheduled a4 [1/s²]: linear in time between feature points, constant outside."""
-        return _interp(self._times, self._a4, t_s)
+    @property
+    def a4_radps2(self) -> tuple[float, ...]:
+        """a4 [1/s²] at the feature times."""
+        return self._columns[3]
 
     def coefficients_at(self, t_s: float) -> LinearCoefficients:
         """a1..a7 interpolated linearly in time (for the ADRC tuner)."""
-        return LinearCoefficients(*(_interp(self._times, col, t_s) for col in self._columns))
+        from hsv_msgs_py.kernels import as_float_array, interp_clamped
 
-    def a4_live(self, speed_mps: float, altitude_m: float) -> float:
-        """a4 = q̄ S c̄ c_e / J_z from the live condition (nominal J_z)."""
-        return _live_a4(speed_mps, altitude_m, self.vehicle)
+        xs = as_float_array(self._times)
+        return LinearCoefficients(*(interp_clamped(float(t_s), xs, as_float_array(col))
+                                    for col in self._columns))
 
-    def b0(self, t_s: float, speed_mps: float, altitude_m: float) -> float:
-        """The ESO's input gain b0 [1/s²] per ``design.b0_source``."""
-        if self._live:
-            return self.a4_live(speed_mps, altitude_m)
-        return _interp(self._times, self._a4, t_s)
-
-    def b0_schedule(self) -> B0Schedule:
-        """The same b0 as parameters (source, feature times, a4 values) for the ESO node."""
-        return B0Schedule(source=self.design.b0_source, feature_times_s=tuple(self._times),
-                          a4_radps2=tuple(self._a4))
+    def b0_config(self) -> B0Config:
+        """The ESO's input gain as data (source, feature times, a4 values, live gain)."""
+        return B0Config(source=self.design.b0_source, feature_times_s=self._times,
+                        a4_radps2=self.a4_radps2,
+                        live_gain_per_pa=fin_effectiveness_radps2(1.0, self.vehicle))
 
     def table(self) -> tuple[ScheduleRow, ...]:
         """The feature-point rows (t, h, V, Mach, q̄, θ, α, δ_trim, a1..a7)."""

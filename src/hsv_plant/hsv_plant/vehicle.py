@@ -1,8 +1,9 @@
 """Winged-cone generic hypersonic vehicle: constants and pitch-plane aerodynamic fits.
 
 Data: NASA TM-102610 (Shaughnessy et al. 1990) in the curve-fit form of Wang & Stengel (JGCD
-2000) and Xu, Mirmirani & Ioannou (JGCD 2004, the paper's reference [12]); see
-``shared/reference/hsv-model.md``. The fits give the coefficients of the paper's eq. (2):
+2000) and Xu, Mirmirani & Ioannou (JGCD 2004, the paper's reference [12]); see docs/model.md.
+The fits give the coefficients of the paper's eq. (2) (the equations are the kernels
+:func:`hsv_plant.kernels.aero_coefficients` and :func:`~hsv_plant.kernels.aero_partials`):
 
     X = q̄ S C_D (drag),   Y = q̄ S C_L (lift),   M_z = q̄ S c̄ C_M,   q̄ = ½ ρ V²
 
@@ -16,16 +17,21 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from hsv_plant import kernels as K
+
 __all__ = ['WingedCone', 'aero_coefficients', 'aero_partials', 'validity_violations',
-           'SLUG_KG', 'FT_M', 'FIT_ALPHA_RANGE_RAD', 'FIT_MACH_RANGE', 'FIT_ALTITUDE_RANGE_M']
+           'validity_text', 'SLUG_KG', 'FT_M', 'FIT_ALPHA_RANGE_RAD', 'FIT_MACH_RANGE',
+           'FIT_ALTITUDE_RANGE_M', 'FIT_BOX', 'BOX_NAMES']
 
 SLUG_KG = 14.5939029        # kg per slug
 FT_M = 0.3048               # m per ft
 
-# Box in which the curve fits are trusted (the note's "keep scenarios inside").
+# Box in which the curve fits are trusted (docs/model.md: "keep scenarios inside").
 FIT_ALPHA_RANGE_RAD = (math.radians(-3.0), math.radians(8.0))
 FIT_MACH_RANGE = (12.0, 17.0)
 FIT_ALTITUDE_RANGE_M = (28_000.0, 42_000.0)
+FIT_BOX = FIT_ALPHA_RANGE_RAD + FIT_MACH_RANGE + FIT_ALTITUDE_RANGE_M   # kernels.validity_mask
+BOX_NAMES = ((K.BOX_ALPHA, 'alpha'), (K.BOX_MACH, 'Mach'), (K.BOX_ALTITUDE, 'altitude'))
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -49,50 +55,36 @@ class WingedCone:
 
 
 def aero_coefficients(alpha_rad: float, fin_rad: float, omega_radps: float, speed_mps: float,
-                      vehicle: WingedCone) -> tuple[float, float, float]:
-    """(C_L, C_D, C_M) of the winged-cone fits, the coefficients of the paper's eq. (2).
-
-    ``fin_rad`` is the applied (already limited) fin deflection δ.
-    """
-    a = alpha_rad
-    c_lift = 0.6203 * a
-    c_drag = (0.6450 * a + 0.0043378) * a + 0.003772
-    c_moment = ((-0.035 * a + 0.036617) * a + 5.3261e-6                     # static
-                + vehicle.chord_m / (2.0 * speed_mps) * omega_radps
-                * ((-6.796 * a + 0.3015) * a - 0.2289)                      # pitch damping
-                + vehicle.fin_moment_slope_per_rad * (fin_rad - a))        # fin
-    return c_lift, c_drag, c_moment
+                      vehicle: WingedCone = WingedCone()) -> tuple[float, float, float]:
+    """(C_L, C_D, C_M) of the winged-cone fits (eq. 2); ``fin_rad`` is the applied fin."""
+    return K.aero_coefficients(float(alpha_rad), float(fin_rad), float(omega_radps),
+                               float(speed_mps), vehicle.chord_m,
+                               vehicle.fin_moment_slope_per_rad)
 
 
 def aero_partials(alpha_rad: float, omega_radps: float, speed_mps: float,
-                  vehicle: WingedCone) -> tuple[float, float, float, float]:
-    """Analytic partials of the fits above: (∂C_L/∂α, ∂C_M/∂α, ∂C_M/∂ω, ∂C_M/∂δ).
+                  vehicle: WingedCone = WingedCone()) -> tuple[float, float, float, float]:
+    """Analytic partials (∂C_L/∂α, ∂C_M/∂α, ∂C_M/∂ω, ∂C_M/∂δ) of the fits (a test checks them
+    against finite differences of :func:`aero_coefficients`)."""
+    return K.aero_partials(float(alpha_rad), float(omega_radps), float(speed_mps),
+                           vehicle.chord_m, vehicle.fin_moment_slope_per_rad)
 
-    Kept beside :func:`aero_coefficients` so a change of the fits changes both; a test checks
-    them against finite differences of :func:`aero_coefficients`.
-    """
-    a = alpha_rad
-    damping_factor = vehicle.chord_m / (2.0 * speed_mps)
-    c_e = vehicle.fin_moment_slope_per_rad
-    dcl_dalpha = 0.6203
-    dcm_dalpha = (-0.070 * a + 0.036617
-                  + damping_factor * omega_radps * (-13.592 * a + 0.3015)
-                  - c_e)
-    dcm_domega = damping_factor * ((-6.796 * a + 0.3015) * a - 0.2289)
-    return dcl_dalpha, dcm_dalpha, dcm_domega, c_e
+
+def validity_text(name: str, alpha_rad: float, mach: float, altitude_m: float) -> str:
+    """How one quantity ('alpha', 'Mach' or 'altitude') leaves the box, e.g. 'Mach 11.8
+    outside [12, 17]'."""
+    if name == 'alpha':
+        lo, hi = FIT_ALPHA_RANGE_RAD
+        return (f'alpha {math.degrees(alpha_rad):.3f} deg outside '
+                f'[{math.degrees(lo):g}, {math.degrees(hi):g}] deg')
+    if name == 'Mach':
+        return f'Mach {mach:.3f} outside [{FIT_MACH_RANGE[0]:g}, {FIT_MACH_RANGE[1]:g}]'
+    return (f'altitude {altitude_m:.1f} m outside [{FIT_ALTITUDE_RANGE_M[0]:g}, '
+            f'{FIT_ALTITUDE_RANGE_M[1]:g}] m')
 
 
 def validity_violations(alpha_rad: float, mach: float, altitude_m: float) -> tuple[str, ...]:
-    """Names of the fit-box bounds the condition violates, e.g. ``('Mach 11.8 < 12',)``."""
-    out = []
-    lo, hi = FIT_ALPHA_RANGE_RAD
-    if not lo <= alpha_rad <= hi:
-        out.append(f'alpha {math.degrees(alpha_rad):.3f} deg outside '
-                   f'[{math.degrees(lo):g}, {math.degrees(hi):g}] deg')
-    lo, hi = FIT_MACH_RANGE
-    if not lo <= mach <= hi:
-        out.append(f'Mach {mach:.3f} outside [{lo:g}, {hi:g}]')
-    lo, hi = FIT_ALTITUDE_RANGE_M
-    if not lo <= altitude_m <= hi:
-        out.append(f'altitude {altitude_m:.1f} m outside [{lo:g}, {hi:g}] m')
-    return tuple(out)
+    """Texts of the fit-box bounds the condition violates (the kernel's bitmask)."""
+    mask = K.validity_mask(float(alpha_rad), float(mach), float(altitude_m), FIT_BOX)
+    return tuple(validity_text(name, alpha_rad, mach, altitude_m)
+                 for bit, name in BOX_NAMES if mask & bit)

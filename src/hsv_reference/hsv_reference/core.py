@@ -1,8 +1,7 @@
-"""The reference step both the ROS reference node and the offline runner call (ROS-free)."""
+"""The reference step the ROS reference node calls (ROS-free): kernel call in, values out."""
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
 
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import param, validate
@@ -27,20 +26,13 @@ class ReferenceNodeConfig:
         T.check_timing(self.sample_rate_hz, self.duration_s)
 
 
-class ReferenceOutput(NamedTuple):
-    sample: ReferenceSample
-    raw: bytes
-
-
 class ReferenceCore:
-    """φ_r, φ̇_r, φ̈_r at the stamp of each sample."""
+    """φ_r, φ̇_r, φ̈_r at the stamp of each sample (:func:`hsv_reference.kernels.reference_sample`)."""
 
     def __init__(self, cfg: ReferenceNodeConfig) -> None:
         self.profile = make_profile(cfg.reference, cfg.initial_pitch_rad)
         self.period_ns = T.sample_time_ns(cfg.sample_rate_hz)
-        self.final_ns = round(cfg.duration_s * T.NS_PER_S / self.period_ns) * self.period_ns
+        self.final_ns = T.final_step(cfg.duration_s, self.period_ns) * self.period_ns
 
-    def on_sample(self, t_ns: int) -> ReferenceOutput:
-        s = self.profile.sample(T.seconds(t_ns))
-        return ReferenceOutput(s, T.REFERENCE_CODEC.encode(t_ns, s.phi_rad, s.phi_dot_radps,
-                                                           s.phi_ddot_radps2))
+    def on_sample(self, t_ns: int) -> ReferenceSample:
+        return self.profile.sample(T.seconds(t_ns))

@@ -5,9 +5,11 @@ plant's measurement of sample k arrives, the node publishes the reference of sam
 k = 0, of sample 0 first). The controller pairs messages by stamp, so it simply holds the next
 reference until the sample's measurement and estimate arrive. (It is triggered by the
 measurement rather than by ``/clock`` because the measurement's readers are counted exactly at
-start-up, so no first sample can be lost to a half-matched connection.)
+start-up, so no first sample can be lost to a half-matched connection, and ``/clock`` may tick
+only every few samples.)
 """
-from __future__ import annotations
+if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
+    import hsv_msgs_py.quiet_start         # noqa: F401
 
 import sys
 
@@ -21,29 +23,34 @@ from hsv_reference.core import ReferenceCore, ReferenceNodeConfig
 
 
 class ReferenceNode(HsvNode):
-    def __init__(self) -> None:
-        super().__init__('reference')
-        self.core = ReferenceCore(declare_config(self, ReferenceNodeConfig))
+    def __init__(self, cfg: ReferenceNodeConfig | None = None, **kwargs) -> None:
+        super().__init__('reference', **kwargs)
+        self.core = ReferenceCore(cfg if cfg is not None
+                                  else declare_config(self, ReferenceNodeConfig))
+        self.get_logger().info(f'profile: {self.core.profile!r}')
         self.pub = self.create_publisher(JointTrajectory, T.REFERENCE.name, loop_qos())
         self.sub = self.create_subscription(JointState, T.MEASURED.name,
                                             self.guard(self.on_measured), loop_qos(), raw=True)
         self.gate = ReadyGate(self, [(self.pub, len(T.REFERENCE.subscribers))], [(self.sub, 1)],
                               role='reference')
 
+    def publish(self, t_ns: int) -> None:
+        self.pub.publish(T.REFERENCE_CODEC.encode(t_ns, *self.core.on_sample(t_ns)))
+
     def on_measured(self, raw: bytes) -> None:
         t_ns = T.measured_from_raw(raw)[0]
         if t_ns == 0:
-            self.pub.publish(self.core.on_sample(0).raw)
+            self.publish(0)
         if t_ns < self.core.final_ns:
-            self.pub.publish(self.core.on_sample(t_ns + self.core.period_ns).raw)
+            self.publish(t_ns + self.core.period_ns)
 
     def poll(self) -> None:
         self.gate.poll()
 
 
-def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(ReferenceNode, args, 'reference'))
+def main(args: list[str] | None = None) -> int:
+    return run_node(ReferenceNode, args, 'reference')
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

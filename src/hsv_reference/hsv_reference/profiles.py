@@ -1,13 +1,14 @@
 """Pitch reference profiles φ_r(t) with analytic derivatives (ROS-free).
 
-Every profile has ``sample(t_s) -> ReferenceSample(phi_rad, phi_dot_radps, phi_ddot_radps2)``
-(plain floats, a few µs per call) and ``duration_hint_s`` (the time after which nothing more
-happens, or ``None``). The controllers need φ_r, φ̇_r and φ̈_r: backstepping eqs. (21)-(24) use
+Every profile is a :class:`Profile`: its compiled data (:class:`~hsv_reference.kernels.ReferenceParams`,
+evaluated by :func:`~hsv_reference.kernels.reference_sample`, the one implementation of the
+shapes below), ``sample(t_s) -> ReferenceSample(phi_rad, phi_dot_radps, phi_ddot_radps2)`` and
+``duration_hint_s`` (the time after which nothing more happens). The controllers need φ_r, φ̇_r and φ̈_r: backstepping eqs. (21)-(24) use
 φ̇_r and φ̈_r, ADRC eq. (36) uses φ_r and φ̇_r.
 
 Three kinds:
 
-* :func:`reentry_profile` – the 150 s reentry reference of shared/reference/hsv-model.md::
+* :func:`reentry_profile` – the 150 s reentry reference (docs/model.md, "The pitch reference")::
 
       φ_r(t) = φ0 + 3° S(t;20,T_r) − 5° S(t;60,T_r) + 2° S(t;100,T_r)
                + [t ≥ 120] 1.5° sin(2π (t − 120)/15)
@@ -47,22 +48,27 @@ profile it describes around the trim pitch φ0.
 """
 from __future__ import annotations
 
-import bisect
 import csv
 import dataclasses
 import math
 import os
-from typing import NamedTuple, Protocol, Sequence
+from typing import NamedTuple, Sequence
+
+import numpy as np
 
 from hsv_msgs_py.config import ConfigError, param, validate
+from hsv_msgs_py.kernels import as_float_array
 
-__all__ = ['ReferenceSample', 'Profile', 'ProfileError', 'cosine_blend', 'ReentryProfile',
-           'WaypointProfile', 'CsvProfile', 'reentry_profile', 'waypoint_profile',
-           'csv_profile', 'check_waypoints', 'ReferenceConfig', 'make_profile',
-           'REENTRY_STEPS_DEG', 'REENTRY_SINE_START_S', 'REENTRY_SINE_PERIOD_S',
+from hsv_reference.kernels import (REF_CSV, REF_REENTRY, REF_WAYPOINTS, ReferenceParams,
+                                   reference_sample)
+from hsv_reference.kernels import cosine_blend as _cosine_blend_kernel
+
+__all__ = ['ReferenceSample', 'Profile', 'ProfileError', 'cosine_blend', 'reentry_profile',
+           'waypoint_profile', 'csv_profile', 'check_waypoints', 'ReferenceConfig',
+           'make_profile', 'REENTRY_STEPS_DEG', 'REENTRY_SINE_START_S', 'REENTRY_SINE_PERIOD_S',
            'REENTRY_SINE_AMPLITUDE_DEG', 'REENTRY_DURATION_S', 'CSV_MIN_ROWS']
 
-# Reentry profile of shared/reference/hsv-model.md (last section).
+# The reentry profile (docs/model.md, "The pitch reference").
 REENTRY_STEPS_DEG = ((20.0, 3.0), (60.0, -5.0), (100.0, 2.0))  # (blend start [s], amplitude [deg])
 REENTRY_SINE_START_S = 120.0
 REENTRY_SINE_PERIOD_S = 15.0
@@ -73,6 +79,8 @@ CSV_MIN_ROWS = 4             # a not-a-knot cubic needs 4 knots to be a genuine 
 CSV_TIME_COLUMN = 'time_s'
 CSV_PITCH_COLUMN = 'pitch_deg'
 _WAYPOINT_GAP_SLACK_S = 1e-9  # rounding slack when a move starts exactly where the last ended
+_EMPTY = np.zeros(0)
+_EMPTY_COEFFS = np.zeros((0, 4))
 
 
 class ProfileError(ConfigError):
@@ -87,27 +95,34 @@ class ReferenceSample(NamedTuple):
     phi_ddot_radps2: float
 
 
-class Profile(Protocol):
-    """What every reference profile offers."""
-
-    duration_hint_s: float | None
-
-    def sample(self, t_s: float) -> ReferenceSample:  # pragma: no cover - protocol
-        ...
-
-
 def cosine_blend(x_s: float, transition_s: float) -> tuple[float, float, float]:
-    """S, dS/dt [1/s], d²S/dt² [1/s²] of the cosine blend at ``x_s = t − t0``.
+    """S, dS/dt [1/s], d²S/dt² [1/s²] of the cosine blend at ``x_s = t − t0`` (the kernel)."""
+    return _cosine_blend_kernel(float(x_s), float(transition_s))
 
-    S = ½ − ½ cos(π x/T) for 0 < x < T, 0 for x ≤ 0, 1 for x ≥ T (shared/reference/hsv-model.md).
-    """
-    if x_s <= 0.0:
-        return 0.0, 0.0, 0.0
-    if x_s >= transition_s:
-        return 1.0, 0.0, 0.0
-    rate = math.pi / transition_s
-    arg = rate * x_s
-    return 0.5 - 0.5 * math.cos(arg), 0.5 * rate * math.sin(arg), 0.5 * rate * rate * math.cos(arg)
+
+@dataclasses.dataclass(frozen=True)
+class Profile:
+    """A pitch reference: its kernel data and what it is (``describe``)."""
+
+    params: ReferenceParams
+    duration_hint_s: float
+    describe: str
+
+    def sample(self, t_s: float) -> ReferenceSample:
+        """φ_r, φ̇_r, φ̈_r at ``t_s`` (one kernel call)."""
+        return ReferenceSample(*reference_sample(self.params, float(t_s)))
+
+    def __repr__(self) -> str:
+        return self.describe
+
+
+def _params(kind: int, phi0_rad: float = 0.0, transition_s: float = 1.0, **arrays) -> ReferenceParams:
+    base = dict(kind=kind, phi0_rad=float(phi0_rad), transition_s=float(transition_s),
+                step_t0_s=_EMPTY, step_amp_rad=_EMPTY, sine_start_s=math.inf, sine_amp_rad=0.0,
+                sine_rate_radps=0.0, sine_ramp=False, wp_times_s=_EMPTY, wp_pitch_rad=_EMPTY,
+                knots_s=_EMPTY, coeffs=_EMPTY_COEFFS, first_rad=0.0, last_rad=0.0)
+    base.update(arrays)
+    return ReferenceParams(**base)
 
 
 def _check_transition(transition_s: float) -> float:
@@ -117,65 +132,22 @@ def _check_transition(transition_s: float) -> float:
     return transition_s
 
 
-class ReentryProfile:
-    """The reentry reference (see the module docstring); build it with :func:`reentry_profile`."""
-
-    __slots__ = ('phi0_rad', 'transition_s', 'sine_ramp', 'duration_hint_s', '_steps_rad',
-                 '_sine_amp_rad', '_sine_rate_radps')
-
-    def __init__(self, phi0_rad: float, transition_s: float, sine_ramp: bool = False) -> None:
-        if not math.isfinite(phi0_rad):
-            raise ProfileError(f'phi0_rad = {phi0_rad!r} is not finite')
-        self.phi0_rad = float(phi0_rad)
-        self.transition_s = _check_transition(transition_s)
-        self.sine_ramp = bool(sine_ramp)
-        self.duration_hint_s = REENTRY_DURATION_S
-        self._steps_rad = tuple((t0, math.radians(deg)) for t0, deg in REENTRY_STEPS_DEG)
-        self._sine_amp_rad = math.radians(REENTRY_SINE_AMPLITUDE_DEG)
-        self._sine_rate_radps = 2.0 * math.pi / REENTRY_SINE_PERIOD_S
-
-    def __repr__(self) -> str:
-        return (f'ReentryProfile(phi0_rad={self.phi0_rad!r}, transition_s={self.transition_s!r}, '
-                f'sine_ramp={self.sine_ramp!r})')
-
-    def sample(self, t_s: float) -> ReferenceSample:
-        """φ_r, φ̇_r, φ̈_r at ``t_s``."""
-        phi = self.phi0_rad
-        phi_dot = 0.0
-        phi_ddot = 0.0
-        big_t = self.transition_s
-        for t0, amp in self._steps_rad:
-            x = t_s - t0
-            if x <= 0.0:
-                break  # steps are sorted by start time
-            if x >= big_t:
-                phi += amp  # blend complete (S = 1, S' = S'' = 0)
-                continue
-            s, ds, dds = cosine_blend(x, big_t)
-            phi += amp * s
-            phi_dot += amp * ds
-            phi_ddot += amp * dds
-        if t_s >= REENTRY_SINE_START_S:
-            x = t_s - REENTRY_SINE_START_S
-            amp = self._sine_amp_rad
-            rate = self._sine_rate_radps
-            sn = math.sin(rate * x)
-            cs = math.cos(rate * x)
-            psi, dpsi, ddpsi = amp * sn, amp * rate * cs, -amp * rate * rate * sn
-            if self.sine_ramp:
-                w, dw, ddw = cosine_blend(x, big_t)
-                psi, dpsi, ddpsi = (w * psi, dw * psi + w * dpsi,
-                                    ddw * psi + 2.0 * dw * dpsi + w * ddpsi)
-            phi += psi
-            phi_dot += dpsi
-            phi_ddot += ddpsi
-        return ReferenceSample(phi, phi_dot, phi_ddot)
-
-
 def reentry_profile(phi0_rad: float, transition_s: float = 10.0,
-                    sine_ramp: bool = False) -> ReentryProfile:
+                    sine_ramp: bool = False) -> Profile:
     """The 150 s reentry reference around trim pitch ``phi0_rad``; T_r = ``transition_s``."""
-    return ReentryProfile(phi0_rad, transition_s, sine_ramp)
+    if not math.isfinite(phi0_rad):
+        raise ProfileError(f'phi0_rad = {phi0_rad!r} is not finite')
+    transition_s = _check_transition(transition_s)
+    params = _params(
+        REF_REENTRY, phi0_rad, transition_s,
+        step_t0_s=as_float_array([t0 for t0, _ in REENTRY_STEPS_DEG]),
+        step_amp_rad=as_float_array([math.radians(a) for _, a in REENTRY_STEPS_DEG]),
+        sine_start_s=REENTRY_SINE_START_S,
+        sine_amp_rad=math.radians(REENTRY_SINE_AMPLITUDE_DEG),
+        sine_rate_radps=2.0 * math.pi / REENTRY_SINE_PERIOD_S, sine_ramp=bool(sine_ramp))
+    return Profile(params, REENTRY_DURATION_S,
+                   f'reentry(phi0_rad={float(phi0_rad)!r}, transition_s={transition_s!r}, '
+                   f'sine_ramp={bool(sine_ramp)!r})')
 
 
 def check_waypoints(points: Sequence[Sequence[float]],
@@ -211,74 +183,34 @@ def check_waypoints(points: Sequence[Sequence[float]],
     return tuple(out)
 
 
-class WaypointProfile:
-    """Hold-and-blend through waypoints (C1); build it with :func:`waypoint_profile`."""
-
-    __slots__ = ('points', 'transition_s', 'duration_hint_s', '_times', '_pitches')
-
-    def __init__(self, points: Sequence[Sequence[float]], transition_s: float) -> None:
-        self.transition_s = _check_transition(transition_s)
-        self.points = check_waypoints(points, self.transition_s)
-        self._times = [p[0] for p in self.points]
-        self._pitches = [p[1] for p in self.points]
-        self.duration_hint_s = (self._times[-1] + self.transition_s if len(self.points) > 1
-                                else self._times[0])
-
-    def __repr__(self) -> str:
-        return f'WaypointProfile(points={self.points!r}, transition_s={self.transition_s!r})'
-
-    def sample(self, t_s: float) -> ReferenceSample:
-        """φ_r, φ̇_r, φ̈_r at ``t_s``."""
-        j = bisect.bisect_right(self._times, t_s)  # number of waypoints with t_i <= t
-        if j <= 1:
-            return ReferenceSample(self._pitches[0], 0.0, 0.0)
-        i = j - 1  # the last move that has started: pitch_{i-1} -> pitch_i from t_i
-        base = self._pitches[i - 1]
-        step = self._pitches[i] - base
-        s, ds, dds = cosine_blend(t_s - self._times[i], self.transition_s)
-        return ReferenceSample(base + step * s, step * ds, step * dds)
-
-
 def waypoint_profile(points: Sequence[Sequence[float]],
-                     transition_s: float = 10.0) -> WaypointProfile:
+                     transition_s: float = 10.0) -> Profile:
     """Profile through ``points = [(t_s, pitch_rad), ...]``; the move to pitch_i starts at t_i."""
-    return WaypointProfile(points, transition_s)
+    transition_s = _check_transition(transition_s)
+    pts = check_waypoints(points, transition_s)
+    times = [t for t, _ in pts]
+    params = _params(REF_WAYPOINTS, 0.0, transition_s, wp_times_s=as_float_array(times),
+                     wp_pitch_rad=as_float_array([p for _, p in pts]))
+    hint = times[-1] + transition_s if len(pts) > 1 else times[0]
+    return Profile(params, hint, f'waypoints({list(pts)!r}, transition_s={transition_s!r})')
 
 
-class CsvProfile:
-    """Cubic spline through a ``time_s,pitch_deg`` table; build it with :func:`csv_profile`."""
+def csv_profile(path: str | os.PathLike[str]) -> Profile:
+    """Not-a-knot cubic spline through the ``time_s,pitch_deg`` CSV at ``path`` (absolute pitch).
 
-    __slots__ = ('path', 'duration_hint_s', '_knots', '_coeffs', '_first', '_last')
+    A relative path is relative to the current directory. Outside the table the first/last
+    pitch holds with zero derivatives.
+    """
+    from scipy.interpolate import CubicSpline
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        from scipy.interpolate import CubicSpline
-
-        self.path = os.fspath(path)
-        times, pitches = _read_pitch_csv(self.path)
-        spline = CubicSpline(times, [math.radians(p) for p in pitches], bc_type='not-a-knot')
-        self._knots = [float(x) for x in spline.x]
-        # Per segment (a, b, c, d): p(dt) = a dt³ + b dt² + c dt + d, dt = t − x_i.
-        self._coeffs = [tuple(float(spline.c[k, i]) for k in range(4))
-                        for i in range(len(self._knots) - 1)]
-        self._first = ReferenceSample(math.radians(pitches[0]), 0.0, 0.0)
-        self._last = ReferenceSample(math.radians(pitches[-1]), 0.0, 0.0)
-        self.duration_hint_s = self._knots[-1]
-
-    def __repr__(self) -> str:
-        return f'CsvProfile({self.path!r})'
-
-    def sample(self, t_s: float) -> ReferenceSample:
-        """φ_r, φ̇_r, φ̈_r at ``t_s`` (first/last pitch held outside the table)."""
-        knots = self._knots
-        if t_s <= knots[0]:
-            return self._first
-        if t_s >= knots[-1]:
-            return self._last
-        i = bisect.bisect_right(knots, t_s) - 1
-        a, b, c, d = self._coeffs[i]
-        dt = t_s - knots[i]
-        return ReferenceSample(((a * dt + b) * dt + c) * dt + d, (3.0 * a * dt + 2.0 * b) * dt + c,
-                               6.0 * a * dt + 2.0 * b)
+    path = os.fspath(path)
+    times, pitches = _read_pitch_csv(path)
+    spline = CubicSpline(times, [math.radians(p) for p in pitches], bc_type='not-a-knot')
+    # Per segment (a, b, c, d): p(dt) = a dt³ + b dt² + c dt + d, dt = t − x_i.
+    coeffs = np.ascontiguousarray(np.asarray(spline.c, dtype=np.float64).T)
+    params = _params(REF_CSV, 0.0, 1.0, knots_s=as_float_array(spline.x), coeffs=coeffs,
+                     first_rad=math.radians(pitches[0]), last_rad=math.radians(pitches[-1]))
+    return Profile(params, float(spline.x[-1]), f'csv({path!r})')
 
 
 def _read_pitch_csv(path: str) -> tuple[list[float], list[float]]:
@@ -329,19 +261,11 @@ def _read_pitch_csv(path: str) -> tuple[list[float], list[float]]:
     return times, pitches
 
 
-def csv_profile(path: str | os.PathLike[str]) -> CsvProfile:
-    """Not-a-knot cubic spline through the ``time_s,pitch_deg`` CSV at ``path`` (absolute pitch).
-
-    A relative path is relative to the current directory.
-    """
-    return CsvProfile(path)
-
-
 @dataclasses.dataclass(frozen=True)
 class ReferenceConfig:
     """Pitch reference (YAML ``reference:``)."""
 
-    profile: str = param('reentry', doc="'reentry' (hsv-model.md profile), 'waypoints' "
+    profile: str = param('reentry', doc="'reentry' (docs/model.md profile), 'waypoints' "
                          "(waypoints_deg) or 'csv' (csv_file)",
                          choices=('reentry', 'waypoints', 'csv'))
     transition_s: float = param(10.0, unit='s', doc='T_r: duration of each cosine blend '
@@ -369,11 +293,21 @@ class ReferenceConfig:
         if self.profile == 'csv' and not self.csv_file.strip():
             raise ConfigError("csv_file = '' but profile = 'csv' needs a file")
 
+    def keys_in_use(self) -> tuple[str, ...]:
+        """The keys the chosen profile reads; a value given for another key is an error, and
+        the resolved scenario shows only these (see hsv_msgs_py.config)."""
+        return _KEYS_IN_USE[self.profile]
+
     @property
     def waypoint_pairs_deg(self) -> tuple[tuple[float, float], ...]:
         """``((t_s, pitch_deg), ...)`` from the flat list."""
         w = self.waypoints_deg
         return tuple((w[i], w[i + 1]) for i in range(0, len(w), 2))
+
+
+_KEYS_IN_USE = {'reentry': ('profile', 'transition_s', 'sine_ramp'),
+                'waypoints': ('profile', 'transition_s', 'waypoints_deg', 'waypoints_relative'),
+                'csv': ('profile', 'csv_file')}
 
 
 def make_profile(config: ReferenceConfig, phi0_rad: float) -> Profile:

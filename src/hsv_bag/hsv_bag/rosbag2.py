@@ -1,0 +1,402 @@
+"""rosbag2 bag directories: ``metadata.yaml`` (version 9) beside one MCAP file, as Jazzy writes.
+
+A bag is a directory holding ``metadata.yaml`` and ``bag.mcap`` (:mod:`hsv_bag.mcap`): topics
+fully qualified, their ``offered_qos_profiles`` in rosbag2's YAML form (so a player can offer
+the same QoS), ``type_description_hash`` (RIHS01), ``ros_distro: jazzy`` and the run's
+``custom_data``. The message definitions and hashes come from rosbags' Jazzy typestore.
+
+Crash safety (docs/bags.md): :class:`BagWriter` builds the directory under a temporary name with
+its ``metadata.yaml`` and an MCAP file holding everything but messages, and renames it into
+place, so ``bag/`` never exists half made; the custom data is also in the MCAP file (a
+Metadata record), so the file alone can be recovered. A disk reserve (``.reserve``, grown as
+the bag grows) keeps the space to close the bag: when a write fails for lack of space the
+writer truncates the file to its last complete chunk, frees the reserve and closes. A bag whose
+writer was killed has no summary; every tool then says so and names :func:`recover`
+(``hsv-bag-recover``), which rebuilds a closed bag from every intact chunk.
+"""
+from __future__ import annotations
+
+import dataclasses
+import errno
+import functools
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Iterator, Mapping, Sequence
+
+import yaml
+
+from hsv_bag import mcap
+from hsv_bag.mcap import Channel, McapError, McapReader, Schema
+
+MCAP_NAME = 'bag.mcap'
+METADATA_NAME = 'metadata.yaml'
+RESERVE_NAME = '.reserve'
+ROS_DISTRO = 'jazzy'
+CUSTOM_METADATA = 'hsv'          # name of the MCAP Metadata record holding custom_data
+RESERVE_STEP = 64 * 1024         # the disk reserve grows in steps of this many bytes
+RECOVER_HINT = 'rebuild it with: scripts/recover.sh {bag}'
+
+
+class BagError(ValueError):
+    """A bag is missing, unreadable, not closed, truncated, corrupt or not a run bag (one line)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class BagTopic:
+    """A topic as the bag stores it."""
+
+    name: str                     # fully qualified, e.g. /hsv/measured
+    type_name: str                # e.g. sensor_msgs/msg/JointState
+    qos: Sequence[Mapping[str, Any]]   # rosbag2 offered_qos_profiles entries
+
+
+@functools.lru_cache(maxsize=1)
+def _typestore() -> Any:
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+@functools.lru_cache(maxsize=32)
+def message_definition(type_name: str) -> tuple[str, str]:
+    """(ros2msg definition text, RIHS01 type hash) of a ROS 2 Jazzy message type."""
+    ts = _typestore()
+    text, _md5 = ts.generate_msgdef(type_name, ros_version=2)
+    return text, ts.hash_rihs01(type_name)
+
+
+def _qos_text(qos: Sequence[Mapping[str, Any]]) -> str:
+    return yaml.safe_dump([dict(q) for q in qos], sort_keys=False).strip()
+
+
+def mcap_layout(topics: Sequence[BagTopic]) -> tuple[list[Schema], list[Channel]]:
+    """Schemas (one per type) and channels (ids from 1, in topic order) as rosbag2 writes them."""
+    schemas: dict[str, Schema] = {}
+    channels = []
+    for i, t in enumerate(topics, start=1):
+        text, digest = message_definition(t.type_name)
+        if t.type_name not in schemas:
+            schemas[t.type_name] = Schema(len(schemas) + 1, t.type_name, 'ros2msg', text.encode())
+        channels.append(Channel(i, schemas[t.type_name].id, t.name, 'cdr',
+                                {'offered_qos_profiles': _qos_text(t.qos),
+                                 'topic_type_hash': digest}))
+    return list(schemas.values()), channels
+
+
+def metadata_yaml(topics: Sequence[BagTopic], counts: Sequence[int], start_ns: int,
+                  end_ns: int, custom_data: Mapping[str, str], compression: str) -> str:
+    """The text of ``metadata.yaml`` (rosbag2 version 9)."""
+    total = int(sum(counts))
+    duration = max(0, end_ns - start_ns) if total else 0
+    start = start_ns if total else 0
+    info = {
+        'version': 9,
+        'storage_identifier': 'mcap',
+        'duration': {'nanoseconds': int(duration)},
+        'starting_time': {'nanoseconds_since_epoch': int(start)},
+        'message_count': total,
+        'topics_with_message_count': [
+            {'topic_metadata': {'name': t.name, 'type': t.type_name, 'serialization_format': 'cdr',
+                                'offered_qos_profiles': [dict(q) for q in t.qos],
+                                'type_description_hash': message_definition(t.type_name)[1]},
+             'message_count': int(n)} for t, n in zip(topics, counts)],
+        'compression_format': '',             # MCAP compresses its chunks itself
+        'compression_mode': '',
+        'relative_file_paths': [MCAP_NAME],
+        'files': [{'path': MCAP_NAME, 'starting_time': {'nanoseconds_since_epoch': int(start)},
+                   'duration': {'nanoseconds': int(duration)}, 'message_count': total}],
+        'custom_data': dict(custom_data) or None,
+        'ros_distro': ROS_DISTRO,
+    }
+    return ('# rosbag2 bag (MCAP storage, chunk compression '
+            f'{compression or "none"}); written by hsv_bag\n'
+            + yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False,
+                             allow_unicode=True, width=100))
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + '.tmp')
+    with open(tmp, 'w', encoding='utf-8') as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class BagWriter:
+    """Write a bag directory (see the module docstring): chunks in, a closed bag out."""
+
+    def __init__(self, path: Path | str, topics: Sequence[BagTopic],
+                 custom_data: Mapping[str, str], compression: str = 'zstd') -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f'bag path {self.path} exists already: choose a new output path')
+        self.topics = list(topics)
+        self.custom_data = dict(custom_data)
+        self.compression = compression
+        schemas, self.channels = mcap_layout(self.topics)
+        self.channel_ids = {t.name: c.id for t, c in zip(self.topics, self.channels)}
+        parent = self.path.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f'.{self.path.name}.', dir=parent))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)
+        try:
+            first = self._metadata([0] * len(self.topics), 0, 0)
+            # Closing rewrites it with counts and times: at most ~100 bytes more per topic.
+            self._metadata_size = len(first.encode()) + 100 * len(self.topics)
+            _write_atomic(tmp / METADATA_NAME, first)
+            self._mcap = mcap.McapWriter(tmp / MCAP_NAME, schemas, self.channels,
+                                         [(CUSTOM_METADATA, self.custom_data)], compression)
+            self._reserve_size = 0
+            self._grow_reserve(tmp / RESERVE_NAME)
+            os.rename(tmp, self.path)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        self._mcap.path = self.path / MCAP_NAME
+        self.closed = False
+        self.error: OSError | None = None
+
+    def _metadata(self, counts: Sequence[int], start: int, end: int) -> str:
+        return metadata_yaml(self.topics, counts, start, end, self.custom_data, self.compression)
+
+    def _grow_reserve(self, path: Path | None = None) -> None:
+        """Keep the reserve at least as large as closing the bag needs (summary + metadata)."""
+        need = self._mcap.summary_size_estimate() + self._metadata_size + 8192
+        if need <= self._reserve_size:
+            return
+        size = (need // RESERVE_STEP + 1) * RESERVE_STEP
+        path = path or self.path / RESERVE_NAME
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+        try:
+            os.posix_fallocate(fd, 0, size)
+        finally:
+            os.close(fd)
+        self._reserve_size = size
+
+    @property
+    def message_count(self) -> int:
+        return self._mcap.message_count
+
+    def write_chunk(self, records: bytes, index: Mapping[int, Sequence[tuple[int, int]]],
+                    start_ns: int, end_ns: int) -> None:
+        """Append one chunk (see :meth:`hsv_bag.mcap.McapWriter.add_chunk`). On a failed write
+        (disk full, I/O error) the bag is closed with what was complete and the OSError is
+        raised again."""
+        if self.closed:
+            raise BagError(f'bag {self.path} is closed')
+        try:
+            self._mcap.add_chunk(records, index, start_ns, end_ns)
+            self._grow_reserve()
+        except OSError as exc:
+            self.error = exc
+            self._close_after_error()
+            raise
+
+    def _close_after_error(self) -> None:
+        (self.path / RESERVE_NAME).unlink(missing_ok=True)
+        try:
+            self._mcap.finish_after_error()
+            self._write_metadata()
+        except OSError:
+            self._mcap.abandon()        # the bag stays recoverable from its chunks
+        self.closed = True
+
+    def _write_metadata(self) -> None:
+        counts = [self._mcap.channel_count(c.id) for c in self.channels]
+        _write_atomic(self.path / METADATA_NAME,
+                      self._metadata(counts, self._mcap.start_time_ns, self._mcap.end_time_ns))
+
+    def close(self, custom_data: Mapping[str, str] | None = None) -> None:
+        """Write the summary and the final ``metadata.yaml`` (``custom_data`` updates keys,
+        e.g. the run's outcome). Safe to call twice; after a write error it does nothing."""
+        if self.closed:
+            return
+        if custom_data:
+            self.custom_data.update(custom_data)
+        (self.path / RESERVE_NAME).unlink(missing_ok=True)
+        try:
+            self._mcap.close()
+            self._write_metadata()
+        except OSError as exc:
+            self.error = exc
+            self._mcap.abandon()
+            self.closed = True
+            raise
+        self.closed = True
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading
+
+
+def resolve_bag(path: Path | str) -> Path:
+    """The bag directory for ``path``: a bag dir, a run dir holding ``bag/``, or the .mcap file.
+
+    Raises :class:`BagError` (one line) saying what is missing.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise BagError(f'{p} does not exist')
+    if p.is_file():
+        if p.suffix == '.mcap' or (p.parent / METADATA_NAME).is_file():
+            return p.parent
+        raise BagError(f'{p} is a file, not a rosbag2 bag directory (no {METADATA_NAME} next to '
+                       'it)')
+    if (p / METADATA_NAME).is_file() or (p / MCAP_NAME).is_file():
+        return p
+    if (p / 'bag').is_dir():
+        return resolve_bag(p / 'bag')
+    raise BagError(f'{p} is not a rosbag2 bag: no {METADATA_NAME} (give a bag directory or a '
+                   'run directory holding bag/)')
+
+
+def read_metadata(bag: Path) -> dict[str, Any]:
+    """``rosbag2_bagfile_information`` of a bag directory."""
+    try:
+        meta = yaml.safe_load((bag / METADATA_NAME).read_text()) or {}
+        info = meta['rosbag2_bagfile_information']
+        if not isinstance(info, dict):
+            raise TypeError('not a mapping')
+    except FileNotFoundError:
+        raise BagError(f'{bag} has no {METADATA_NAME}; '
+                       + RECOVER_HINT.format(bag=bag)) from None
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise BagError(f'{bag}/{METADATA_NAME} is not a rosbag2 metadata file ({exc}); '
+                       + RECOVER_HINT.format(bag=bag)) from None
+    return info
+
+
+def mcap_file(bag: Path, info: Mapping[str, Any] | None = None) -> Path:
+    files = (info or {}).get('relative_file_paths') or [MCAP_NAME]
+    path = bag / str(files[0])
+    if not path.is_file():
+        raise BagError(f'{bag}: its storage file {files[0]} is missing')
+    if str(info.get('storage_identifier', 'mcap') if info else 'mcap') != 'mcap':
+        raise BagError(f'{bag}: storage {info.get("storage_identifier")!r} is not supported '
+                       '(only mcap)')
+    return path
+
+
+@dataclasses.dataclass
+class Bag:
+    """An open, closed-and-intact bag: metadata, the MCAP reader, topics by channel id."""
+
+    path: Path
+    info: dict[str, Any]
+    reader: McapReader
+    topics: dict[int, tuple[str, str]]       # channel id -> (topic, type)
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        return {str(k): str(v) for k, v in (self.info.get('custom_data') or {}).items()}
+
+    def iter_raw(self, topics: Sequence[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
+        """(topic, log time ns, serialized message) in file order, CRCs checked."""
+        wanted = None if topics is None else {cid for cid, (t, _) in self.topics.items()
+                                              if t in topics}
+        try:
+            for cid, log, _pub, data in self.reader.iter_messages(wanted):
+                topic = self.topics.get(cid)
+                if topic is None:
+                    raise BagError(f'{self.path}: a message on unknown channel {cid}; '
+                                   + RECOVER_HINT.format(bag=self.path))
+                yield topic[0], log, data
+        except McapError as exc:
+            raise BagError(str(exc)) from None
+
+
+def open_bag(path: Path | str) -> Bag:
+    """Open a bag for reading, with a one-line :class:`BagError` for every way it can be bad."""
+    bag = resolve_bag(path)
+    hint = RECOVER_HINT.format(bag=bag)
+    info = read_metadata(bag)
+    try:
+        reader = McapReader(mcap_file(bag, info), hint=hint)
+    except McapError as exc:
+        raise BagError(str(exc)) from None
+    except OSError as exc:
+        raise BagError(f'{bag}: cannot read ({exc.strerror})') from None
+    topics = {cid: (c.topic, reader.contents.schemas[c.schema_id].name
+                    if c.schema_id in reader.contents.schemas else '?')
+              for cid, c in reader.contents.channels.items()}
+    return Bag(bag, info, reader, topics)
+
+
+def verify(path: Path | str) -> Bag:
+    """:func:`open_bag` and check every CRC of the file (its data section and chunks)."""
+    bag = open_bag(path)
+    try:
+        bag.reader.verify()
+    except McapError as exc:
+        raise BagError(str(exc)) from None
+    return bag
+
+
+# ---------------------------------------------------------------------------------------------
+# Recovery
+
+
+@dataclasses.dataclass(frozen=True)
+class Recovered:
+    path: Path
+    chunks: int
+    messages: int
+    dropped: tuple[str, ...]
+    start_ns: int
+    end_ns: int
+
+
+def recover(path: Path | str, out: Path | str | None = None) -> Recovered:
+    """Rebuild a closed bag from every intact chunk of ``path`` into ``out`` (default
+    ``<bag>-recovered``); the original is left untouched."""
+    p = Path(path)
+    bag = p.parent if p.is_file() else (p / 'bag' if (p / 'bag').is_dir() else p)
+    source = bag / MCAP_NAME
+    if not source.is_file():
+        candidates = sorted(bag.glob('*.mcap'))
+        if not candidates:
+            raise BagError(f'{bag} holds no MCAP file to recover')
+        source = candidates[0]
+    target = Path(out) if out is not None else bag.with_name(bag.name + '-recovered')
+    if target.exists():
+        raise BagError(f'{target} exists already: choose another --out (nothing is overwritten)')
+    try:
+        found = mcap.scan(source)
+    except McapError as exc:
+        raise BagError(str(exc)) from None
+    custom = dict(next((items for name, items in found.metadata if name == CUSTOM_METADATA), {}))
+    try:
+        old = read_metadata(bag)
+        custom.update({str(k): str(v) for k, v in (old.get('custom_data') or {}).items()})
+        qos = {t['topic_metadata']['name']: t['topic_metadata'].get('offered_qos_profiles', [])
+               for t in old.get('topics_with_message_count', [])}
+    except (BagError, KeyError, TypeError):
+        qos = {}
+    target.mkdir(parents=True)
+    writer = mcap.rewrite(found, target / MCAP_NAME, 'zstd')
+    schemas = {s.id: s.name for s in found.schemas}
+    topics = []
+    for c in found.channels:
+        q = qos.get(c.topic)
+        if q is None:
+            try:
+                q = yaml.safe_load(c.metadata.get('offered_qos_profiles', '')) or []
+            except yaml.YAMLError:
+                q = []
+        topics.append(BagTopic(c.topic, schemas.get(c.schema_id, '?'), q))
+    counts = [writer.channel_count(c.id) for c in found.channels]
+    custom['hsv.recovered_from'] = str(source)
+    _write_atomic(target / METADATA_NAME,
+                  metadata_yaml(topics, counts, writer.start_time_ns, writer.end_time_ns, custom,
+                                'zstd'))
+    return Recovered(target, len(found.chunks), int(sum(counts)), tuple(found.dropped),
+                     writer.start_time_ns, writer.end_time_ns)
+
+
+def is_disk_full(exc: OSError) -> bool:
+    return exc.errno in (errno.ENOSPC, errno.EDQUOT)

@@ -1,0 +1,292 @@
+"""The whole closed loop compiled: one sample (:func:`loop_step`), a run (:func:`run_loop`) and a
+batch of runs over all cores (:func:`run_batch`), on the same kernels the nodes call.
+
+Per sample k, in the loop's causal order (the node graph does exactly this, one process per
+box): the plant's sample at t_k (:func:`hsv_plant.kernels.plant_sample`), the reference of t_k,
+the ESO step with the fin applied over [t_k−1, t_k] and the b0 of that interval, the control
+law (backstepping eqs. 21-26 or ADRC eq. 36), the metrics, and the plant's integration to
+t_k+1 with the command held (:func:`hsv_plant.kernels.plant_step`). Times: the plant uses
+t = k T, everything stamped uses t = (k · T_ns) / 1e9, exactly as the nodes do.
+
+:func:`compile_loop` (Python) turns node configurations into :class:`LoopParams`; a full trace
+(the columns of :data:`TRACE_COLUMNS`, every value a bag message carries) feeds the bag writer
+and the report; the batch engine keeps per-run metrics and a peak-preserving decimated error
+trace (the largest |e| of each window) instead.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from hsv_controller import kernels as CK
+from hsv_controller.kernels import AdrcParams, BacksteppingParams, BacksteppingState
+from hsv_eso import kernels as EK
+from hsv_eso.kernels import EsoGains, EsoState
+from hsv_msgs_py import topics as T
+from hsv_msgs_py.kernels import B0Table, b0_radps2, njit
+from hsv_plant import kernels as PK
+from hsv_plant.kernels import PlantParams, PlantState
+from hsv_reference.kernels import ReferenceParams, reference_sample
+
+from hsv_bringup.metrics import DEG_PER_RAD, MetricsAcc, metrics_accumulate, metrics_init
+
+try:
+    from numba import prange as numba_prange
+except ImportError:  # pragma: no cover
+    numba_prange = range
+
+LAW_BACKSTEPPING = 0
+LAW_ADRC = 1
+
+# Status of a run (0 = ok): the plant's status bits, or the observer's shifted by 8.
+STATUS_OK = 0
+ESO_STATUS_SHIFT = 8
+
+# Trace columns (one row per sample), in the order of the bag messages' payloads.
+MEASURED_COLUMNS = ('pitch_measured_rad', 'fin_applied_rad', 'pitch_rate_measured_radps',
+                    'fin_rate_radps')                       # positions, then velocities
+TRUE_STATE_COLUMNS = T.TRUE_STATE_FIELDS                   # the named vector's order
+REFERENCE_COLUMNS = ('phi_r_rad', 'phi_r_dot_radps', 'phi_r_ddot_radps2')
+ESTIMATE_COLUMNS = T.ESTIMATE_FIELDS
+N_INTERNALS = 10
+TR_MEASURED = 0
+TR_TRUE = TR_MEASURED + len(MEASURED_COLUMNS)
+TR_REFERENCE = TR_TRUE + len(TRUE_STATE_COLUMNS)
+TR_ESTIMATE = TR_REFERENCE + len(REFERENCE_COLUMNS)
+TR_FIN_CMD = TR_ESTIMATE + len(ESTIMATE_COLUMNS)
+TR_INTERNALS = TR_FIN_CMD + 1
+N_TRACE = TR_INTERNALS + N_INTERNALS
+TRACE_COLUMNS = (tuple(f'measured.{c}' for c in MEASURED_COLUMNS)
+                 + tuple(f'true.{c}' for c in TRUE_STATE_COLUMNS)
+                 + tuple(f'reference.{c}' for c in REFERENCE_COLUMNS)
+                 + tuple(f'estimate.{c}' for c in ESTIMATE_COLUMNS) + ('fin_cmd_rad',)
+                 + tuple(f'internals.{i}' for i in range(N_INTERNALS)))
+
+
+class LoopParams(NamedTuple):
+    """Everything one run of the compiled loop reads (built by :func:`compile_loop`)."""
+
+    plant: PlantParams
+    b0: B0Table
+    reference: ReferenceParams
+    eso: EsoGains
+    eso_init_mode: int
+    x1_hat0_rad: float
+    x2_hat0_radps: float
+    f_hat0_radps2: float
+    law: int                      # LAW_BACKSTEPPING, LAW_ADRC
+    backstepping: BacksteppingParams
+    backstepping_init: BacksteppingState
+    adrc: AdrcParams
+    estimated_feedback: bool      # x1, x2 of the laws: ESO's x̂1, x̂2 (else measured)
+    initial: PlantState
+    final_step: int
+    sample_time_ns: int
+    noise: np.ndarray             # (final_step + 1, 2) pitch [rad], rate [rad/s]; or (0, 2)
+    box: tuple                    # fit box (α_lo, α_hi, M_lo, M_hi, h_lo, h_hi)
+
+
+class LoopState(NamedTuple):
+    next_k: int                   # the next sample to compute (final_step + 1: done)
+    plant: PlantState
+    eso: EsoState
+    b0_prev: float                # b0 of the interval [t_k−1, t_k]
+    backstepping: BacksteppingState
+    acc: MetricsAcc
+
+
+@njit
+def loop_init(lp):
+    """The loop before sample 0."""
+    eso = EsoState(0.0, 0.0, 0.0, 0.0, 0.0, 0)
+    return LoopState(0, lp.initial, eso, 0.0, lp.backstepping_init, metrics_init())
+
+
+@njit(inline='always')
+def loop_step(lp, ls, trace, env, env_every):
+    """Sample ``ls.next_k`` of the loop; returns (new state, status). Writes the sample's row
+    of ``trace`` (if it has rows) and folds |e| into ``env`` (if it has windows)."""
+    k = ls.next_k
+    t_stamp = (k * lp.sample_time_ns) / 1e9
+    if lp.noise.shape[0] > 0:
+        noise_pitch, noise_rate = lp.noise[k, 0], lp.noise[k, 1]
+    else:
+        noise_pitch, noise_rate = 0.0, 0.0
+    s, status = PK.plant_sample(lp.plant, lp.b0, ls.plant, noise_pitch, noise_rate)
+    if status != PK.STATUS_OK:
+        return ls, status
+    phi_r, phi_r_dot, phi_r_ddot = reference_sample(lp.reference, t_stamp)
+    b0 = b0_radps2(lp.b0, t_stamp, s.dynamic_pressure_pa)
+    if k == 0:
+        eso = EK.eso_init(lp.eso_init_mode, lp.x1_hat0_rad, lp.x2_hat0_radps, lp.f_hat0_radps2,
+                          s.pitch_measured_rad, s.pitch_rate_measured_radps)
+    else:
+        eso, est = EK.eso_step(lp.eso, ls.eso, s.pitch_measured_rad, s.fin_applied_rad,
+                               ls.b0_prev)
+        if est != EK.STATUS_OK:
+            return ls, est << ESO_STATUS_SHIFT
+    if lp.estimated_feedback:
+        x1, x2 = eso.x1_hat_rad, eso.x2_hat_radps
+    else:
+        x1, x2 = s.pitch_measured_rad, s.pitch_rate_measured_radps
+    bs = ls.backstepping
+    rows = trace.shape[0] > 0
+    if lp.law == LAW_BACKSTEPPING:
+        out = CK.backstepping_command(lp.backstepping, bs, phi_r, phi_r_dot, phi_r_ddot, x1, x2,
+                                      eso.f_hat_radps2, b0)
+        fin = out.fin_cmd_rad
+        if rows:
+            r = trace[k]
+            i = TR_INTERNALS
+            r[i], r[i + 1], r[i + 2], r[i + 3] = (out.e1_rad, out.e2_radps, out.chi1_radps,
+                                                  out.chi1_dot_radps2)
+            r[i + 4], r[i + 5], r[i + 6], r[i + 7] = (bs.eta_hat, bs.gamma_hat, out.adaptive_rad,
+                                                      out.linear_rad)
+            r[i + 8], r[i + 9] = b0, fin
+        bs = CK.backstepping_update(lp.backstepping, bs, out)
+    else:
+        out = CK.adrc_command(lp.adrc, t_stamp, phi_r, phi_r_dot, x1, x2, eso.f_hat_radps2, b0)
+        fin = out.fin_cmd_rad
+        if rows:
+            r = trace[k]
+            i = TR_INTERNALS
+            r[i], r[i + 1], r[i + 2], r[i + 3] = out.e_rad, out.e_dot_radps, out.kp_ps2, out.kd_ps
+            r[i + 4], r[i + 5] = b0, fin
+            for j in range(6, N_INTERNALS):
+                r[i + j] = np.nan
+    acc = metrics_accumulate(ls.acc, t_stamp, phi_r, s.pitch_rad, s.fin_applied_rad,
+                             eso.f_hat_radps2, s.lumped_disturbance_radps2,
+                             lp.plant.fin_limit_rad, s.alpha_rad, s.mach, s.altitude_m, lp.box)
+    if env.shape[0] > 0:
+        w = k // env_every
+        e = abs(phi_r - s.pitch_rad) * DEG_PER_RAD
+        if e > env[w] or np.isnan(e):
+            env[w] = e
+    if rows:
+        r = trace[k]
+        r[TR_MEASURED], r[TR_MEASURED + 1] = s.pitch_measured_rad, s.fin_applied_rad
+        r[TR_MEASURED + 2], r[TR_MEASURED + 3] = s.pitch_rate_measured_radps, s.fin_rate_radps
+        i = TR_TRUE
+        r[i], r[i + 1], r[i + 2], r[i + 3] = (s.speed_mps, s.flight_path_rad, s.altitude_m,
+                                              s.pitch_rate_radps)
+        r[i + 4], r[i + 5], r[i + 6], r[i + 7] = (s.pitch_rad, s.alpha_rad,
+                                                  s.dynamic_pressure_pa, s.mach)
+        r[i + 8], r[i + 9], r[i + 10] = (s.disturbance_moment_nm, s.pitch_accel_radps2,
+                                         s.lumped_disturbance_radps2)
+        r[i + 11], r[i + 12] = s.fin_applied_rad, s.b0_radps2
+        r[TR_REFERENCE], r[TR_REFERENCE + 1], r[TR_REFERENCE + 2] = phi_r, phi_r_dot, phi_r_ddot
+        i = TR_ESTIMATE
+        r[i], r[i + 1], r[i + 2], r[i + 3] = (eso.x1_hat_rad, eso.x2_hat_radps,
+                                              eso.f_hat_radps2, b0)
+        r[TR_FIN_CMD] = fin
+    plant = ls.plant
+    if k < lp.final_step:
+        plant, status = PK.plant_step(lp.plant, plant, fin)
+        if status != PK.STATUS_OK:
+            return LoopState(k + 1, ls.plant, eso, b0, bs, acc), status
+    return LoopState(k + 1, plant, eso, b0, bs, acc), STATUS_OK
+
+
+@njit
+def run_loop(lp, ls, k_stop, trace, env, env_every):
+    """Samples ``ls.next_k`` .. min(k_stop, final_step) of the run; (state, status). On a
+    non-zero status the state's ``next_k`` is the sample that failed (its row is not
+    complete) or the one after the sample whose plant step failed."""
+    last = min(k_stop, lp.final_step)
+    while ls.next_k <= last:
+        new, status = loop_step(lp, ls, trace, env, env_every)
+        if status != STATUS_OK:
+            return new, status
+        ls = new
+    return ls, STATUS_OK
+
+
+N_ACC = len(MetricsAcc._fields)
+
+
+@njit
+def _acc_row(acc, row):
+    row[0] = acc.n
+    row[1], row[2], row[3], row[4] = (acc.sum_e2_deg2, acc.max_abs_e_deg, acc.sum_abs_e_deg,
+                                      acc.sum_t_abs_e_deg_s)
+    row[5], row[6], row[7], row[8] = acc.sum_fin2_deg2, acc.tv_deg, acc.prev_fin_deg, acc.saturated
+    row[9], row[10], row[11], row[12] = acc.sum_ferr2, acc.t_first_s, acc.t_last_s, acc.box_mask
+    row[13], row[14], row[15] = acc.t_alpha_s, acc.t_mach_s, acc.t_altitude_s
+
+
+def acc_of_row(row: np.ndarray) -> MetricsAcc:
+    """The accumulator back from a row of :func:`run_batch`'s output."""
+    ints = {0, 8, 12}
+    return MetricsAcc(*(int(v) if i in ints else float(v) for i, v in enumerate(row)))
+
+
+@njit(parallel=True)
+def run_batch(lps, env_every, n_windows):
+    """Every run of the typed list ``lps`` (numba.prange over runs, both cores): per run the
+    metrics accumulator (rows of N_ACC floats), the status, the samples done, and the largest
+    |e| [deg] of each window of ``env_every`` samples (n_windows columns)."""
+    n = len(lps)
+    accs = np.zeros((n, N_ACC))
+    status = np.zeros(n, dtype=np.int64)
+    done = np.zeros(n, dtype=np.int64)
+    env = np.zeros((n, n_windows))
+    no_trace = np.zeros((0, N_TRACE))
+    for i in numba_prange(n):
+        lp = lps[i]
+        ls, st = run_loop(lp, loop_init(lp), lp.final_step, no_trace, env[i], env_every)
+        _acc_row(ls.acc, accs[i])
+        status[i] = st
+        done[i] = ls.next_k
+    return accs, status, done, env
+
+
+# ---------------------------------------------------------------------------------------------
+# Python: configuration -> LoopParams
+
+
+def compile_loop(plant_cfg, reference_cfg, eso_cfg, controller_cfg, trim_point=None
+                 ) -> LoopParams:
+    """:class:`LoopParams` of one run from the nodes' configurations (the same ones the node
+    graph gets as ROS parameters), so both run the same numbers. ``trim_point`` may pass the
+    plant's trim in if it was solved already."""
+    from hsv_controller.adrc import compile_adrc, load_adrc_gains
+    from hsv_controller.backstepping import (BacksteppingConfig, backstepping_init,
+                                             compile_backstepping)
+    from hsv_eso.eso import eso_gains, init_code
+    from hsv_msgs_py.b0 import compile_b0
+    from hsv_msgs_py.kernels import as_float_array
+    from hsv_plant.dynamics import compile_plant
+    from hsv_plant.simulator import initial_plant_state, predraw_noise
+    from hsv_plant.vehicle import FIT_BOX
+    from hsv_reference.profiles import make_profile
+
+    period_ns = T.sample_time_ns(plant_cfg.sample_rate_hz)
+    dt = T.seconds(period_ns)
+    final = T.final_step(plant_cfg.duration_s, period_ns)
+    plant = compile_plant(plant_cfg.plant, dt)
+    initial, _tp = initial_plant_state(plant_cfg.plant, plant_cfg.initial,
+                                       trim_point=trim_point)
+    bs_cfg = (controller_cfg.backstepping if controller_cfg.law == 'backstepping'
+              else BacksteppingConfig())
+    if controller_cfg.law == 'adrc':
+        adrc = compile_adrc(controller_cfg.adrc.form, load_adrc_gains(controller_cfg.adrc))
+        feedback = controller_cfg.adrc.feedback
+    else:
+        adrc = AdrcParams(CK.ADRC_STANDARD, as_float_array([0.0]), as_float_array([1.0]),
+                          as_float_array([1.0]))
+        feedback = bs_cfg.feedback
+    noise = predraw_noise(plant_cfg.plant, final + 1) if (
+        plant_cfg.plant.pitch_noise_std_deg > 0 or plant_cfg.plant.rate_noise_std_degps > 0
+    ) else np.zeros((0, 2))
+    x1, x2, x3 = (float(v) for v in eso_cfg.eso.x_hat0)
+    return LoopParams(
+        plant=plant, b0=compile_b0(eso_cfg.b0),
+        reference=make_profile(reference_cfg.reference, reference_cfg.initial_pitch_rad).params,
+        eso=eso_gains(eso_cfg.eso, dt), eso_init_mode=init_code(eso_cfg.eso), x1_hat0_rad=x1,
+        x2_hat0_radps=x2, f_hat0_radps2=x3,
+        law=LAW_BACKSTEPPING if controller_cfg.law == 'backstepping' else LAW_ADRC,
+        backstepping=compile_backstepping(bs_cfg, dt),
+        backstepping_init=backstepping_init(bs_cfg), adrc=adrc,
+        estimated_feedback=feedback == 'estimated', initial=initial, final_step=int(final),
+        sample_time_ns=int(period_ns), noise=noise, box=tuple(float(v) for v in FIT_BOX))

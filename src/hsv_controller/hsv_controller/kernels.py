@@ -1,0 +1,237 @@
+"""The control laws' compiled kernels: adaptive backstepping (eqs. 21-26) and ADRC (eq. 36).
+
+Symbols are the paper's (docs/control.md explains the two decisions the text forces and the
+projection box; :mod:`hsv_controller.backstepping` and :mod:`hsv_controller.adrc` are the
+Python face with the validated configurations):
+
+* e1 = φ_r − x1 (21), χ1 = c1 e1 + φ̇_r (21), e2 = χ1 − x2 (22), χ̇1 = −c1² e1 + c1 e2 + φ̈_r (24);
+* (25) δz = (c/a4) γ̂ (χ̇1 − f̂ + η̂) e2 + (c2/a4) e2 ('printed'), or with |χ̇1 − f̂| ('proof');
+* (26) η̂̇ = λ1 c e2², γ̂̇ = λ2 c e2² γ̂³ (ϑ + η̂), ϑ = |χ̇1 − f̂|, integrated exactly over a
+  sample with e2 and ϑ held, or by forward Euler; projection clips to the box;
+* (36) δz = (kp e + kd ė − f̂)/b0 ('standard') or kp e + kd ė − f̂ ('printed'), kp and kd
+  interpolated in time in the gain table.
+
+x1, x2 are the measured pitch and rate or the ESO's x̂1, x̂2 (the caller picks); f̂ = x̂3 and
+b0 = a4 come from the ESO.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from hsv_msgs_py.kernels import interp_clamped, njit
+
+LAW_PRINTED = 0        # eq. (25) as printed: γ̂ (χ̇1 − f̂ + η̂)
+LAW_PROOF = 1          # the proof's (28)-(30) variant: γ̂ (|χ̇1 − f̂| + η̂)
+UPDATE_EXACT = 0       # closed-form solution of (26) over a sample
+UPDATE_EULER = 1       # forward Euler of (26)
+ADRC_STANDARD = 0      # (kp e + kd ė − f̂) / b0
+ADRC_PRINTED = 1       # kp e + kd ė − f̂, eq. (36) as printed
+
+
+class BacksteppingParams(NamedTuple):
+    c1: float                 # [1/s]
+    c2: float                 # [1/s]
+    c: float                  # [s/rad]
+    lambda1: float
+    lambda2: float
+    law: int                  # LAW_PRINTED, LAW_PROOF
+    projection: bool
+    gamma_hat_min: float
+    gamma_hat_max: float
+    eta_hat_max: float        # [rad/s²]
+    integrator: int           # UPDATE_EXACT, UPDATE_EULER
+    sample_time_s: float
+
+
+class BacksteppingState(NamedTuple):
+    """Adaptive estimates: eta_hat [rad/s²] (bound of |f̂ − f|) and gamma_hat [-] (≈ 1/γ)."""
+
+    eta_hat: float
+    gamma_hat: float
+
+
+class BacksteppingOutput(NamedTuple):
+    """One evaluation of eqs. (21)-(25). ``fin_cmd_rad`` is the unsaturated δz."""
+
+    fin_cmd_rad: float       # δz, eq. (25), before the ±limit
+    e1_rad: float            # φr − x1, eq. (21)
+    e2_radps: float          # χ1 − x2, eq. (22)
+    chi1_radps: float        # virtual control χ1, eq. (21)
+    chi1_dot_radps2: float   # χ̇1, eq. (24)
+    vartheta_radps2: float   # ϑ = |χ̇1 − f̂|, used by the update law (26)
+    adaptive_rad: float      # (c/a4) γ̂ (· + η̂) e2 part of δz
+    linear_rad: float        # (c2/a4) e2 part of δz
+
+
+class AdrcParams(NamedTuple):
+    form: int                 # ADRC_STANDARD, ADRC_PRINTED
+    times_s: np.ndarray       # gain table feature times
+    kp: np.ndarray            # [1/s²] (standard form)
+    kd: np.ndarray            # [1/s]  (standard form)
+
+
+class AdrcOutput(NamedTuple):
+    """One evaluation of eq. (36). ``fin_cmd_rad`` is the unsaturated δz."""
+
+    fin_cmd_rad: float       # δz before the ±limit
+    e_rad: float             # φr − x1
+    e_dot_radps: float       # φ̇r − x2
+    kp_ps2: float            # scheduled kp at t [1/s²]
+    kd_ps: float             # scheduled kd at t [1/s]
+
+
+@njit
+def backstepping_command(p, s, phi_r, phi_r_dot, phi_r_ddot, x1, x2, f_hat, b0):
+    """δz of eq. (25) (or its 'proof' variant) with the errors of (21)-(24).
+
+    Angles rad, rates rad/s, φ̈_r and f̂ rad/s², b0 = a4 [1/s²]. Positive e1 (reference above
+    pitch) gives a positive (nose-up) command.
+    """
+    c1 = p.c1
+    e1 = phi_r - x1                                   # (21)
+    chi1 = c1 * e1 + phi_r_dot                        # (21)
+    e2 = chi1 - x2                                    # (22)
+    chi1_dot = -c1 * c1 * e1 + c1 * e2 + phi_r_ddot   # (24)
+    d = chi1_dot - f_hat
+    vartheta = abs(d)
+    factor = d if p.law == LAW_PRINTED else vartheta
+    adaptive = p.c / b0 * s.gamma_hat * (factor + s.eta_hat) * e2   # (25)
+    linear = p.c2 / b0 * e2                                         # (25)
+    return BacksteppingOutput(adaptive + linear, e1, e2, chi1, chi1_dot, vartheta, adaptive,
+                              linear)
+
+
+@njit
+def backstepping_update(p, s, out):
+    """η̂, γ̂ of eq. (26) advanced over one sample with e2 and ϑ of ``out`` held.
+
+    Exact: η̂ grows linearly; γ̂⁻² decreases by 2 λ2 c e2² ∫(ϑ + η̂) dτ, so γ̂⁺ = γ̂ /
+    sqrt(1 − 2 γ̂² K) (inf if the exact solution escapes inside the sample). Projection clips
+    to the box, the exact projection here since both estimates never decrease; the η̂ integral
+    accounts for η̂ reaching its bound inside the sample.
+    """
+    t = p.sample_time_s
+    ce22 = p.c * out.e2_radps * out.e2_radps
+    eta0 = s.eta_hat
+    gamma0 = s.gamma_hat
+    eta_rate = p.lambda1 * ce22                      # η̂̇ = λ1 c e2²  (26)
+    eta1 = eta0 + eta_rate * t
+    if p.integrator == UPDATE_EULER:
+        gamma1 = gamma0 + t * p.lambda2 * ce22 * gamma0 * gamma0 * gamma0 * (
+            out.vartheta_radps2 + eta0)
+        if p.projection:
+            eta1 = min(eta1, p.eta_hat_max)
+            gamma1 = min(max(gamma1, p.gamma_hat_min), p.gamma_hat_max)
+        return BacksteppingState(eta1, gamma1)
+    if p.projection and eta1 > p.eta_hat_max:
+        eta_max = p.eta_hat_max
+        t_hit = (eta_max - eta0) / eta_rate if eta0 < eta_max else 0.0
+        eta_int = eta0 * t_hit + 0.5 * eta_rate * t_hit * t_hit + eta_max * (t - t_hit)
+        eta1 = eta_max
+    else:
+        eta_int = eta0 * t + 0.5 * eta_rate * t * t
+    big_k = p.lambda2 * ce22 * (out.vartheta_radps2 * t + eta_int)
+    denom = 1.0 - 2.0 * gamma0 * gamma0 * big_k      # γ̂⁻²(t+T) γ̂²(t)
+    gamma1 = gamma0 / math.sqrt(denom) if denom > 0.0 else math.inf
+    if p.projection:
+        gamma1 = min(max(gamma1, p.gamma_hat_min), p.gamma_hat_max)
+    return BacksteppingState(eta1, gamma1)
+
+
+@njit(inline='always')
+def adrc_gains(p, t_s):
+    """(kp, kd) at time t_s: linear between the table's feature times, constant outside."""
+    return interp_clamped(t_s, p.times_s, p.kp), interp_clamped(t_s, p.times_s, p.kd)
+
+
+@njit
+def adrc_law(form, kp, kd, e, e_dot, f_hat, b0):
+    """δz of eq. (36): standard (kp e + kd ė − f̂)/b0, or kp e + kd ė − f̂ as printed."""
+    if form == ADRC_STANDARD:
+        return (kp * e + kd * e_dot - f_hat) / b0
+    return kp * e + kd * e_dot - f_hat
+
+
+@njit(inline='always')
+def adrc_command(p, t_s, phi_r, phi_r_dot, x1, x2, f_hat, b0):
+    """Scheduled ADRC command of eq. (36) at time t_s."""
+    kp, kd = adrc_gains(p, t_s)
+    e = phi_r - x1
+    e_dot = phi_r_dot - x2
+    return AdrcOutput(adrc_law(p.form, kp, kd, e, e_dot, f_hat, b0), e, e_dot, kp, kd)
+
+
+# ---------------------------------------------------------------------------------------------
+# GA re-tuning of the ADRC gains (paper section 4): the step response of the loop on the
+# linearised, exactly discretised model (hsv_controller.tuning), with the same ESO kernel and
+# the same law as the real loop.
+
+from hsv_eso import kernels as _EK  # noqa: E402  (after the laws: only the tuner needs it)
+
+
+@njit
+def tuning_loop_step(phi, gam, eso_gains, b0, kp, kd, ref_rad, x1, x2, x3, eso, u_prev, first,
+                     limit_rad):
+    """One sample of the tuner's loop: the ESO update with y_k and the fin applied over the
+    last interval, the standard ADRC law (measured feedback), the fin limit and the exact ZOH
+    step of the linear model (Φ row-major 9, Γ 3). Returns (x1, x2, x3, eso, u, u_cmd)."""
+    if first:
+        eso = _EK.eso_init(_EK.INIT_ZERO, 0.0, 0.0, 0.0, x1, 0.0)
+    else:
+        eso, _st = _EK.eso_step(eso_gains, eso, x1, u_prev, b0)
+    u_cmd = adrc_law(ADRC_STANDARD, kp, kd, ref_rad - x1, -x2, eso.f_hat_radps2, b0)
+    u = limit_rad if u_cmd > limit_rad else (-limit_rad if u_cmd < -limit_rad else u_cmd)
+    n1 = phi[0] * x1 + phi[1] * x2 + phi[2] * x3 + gam[0] * u
+    n2 = phi[3] * x1 + phi[4] * x2 + phi[5] * x3 + gam[1] * u
+    n3 = phi[6] * x1 + phi[7] * x2 + phi[8] * x3 + gam[2] * u
+    return n1, n2, n3, eso, u, u_cmd
+
+
+@njit
+def tuning_step_metrics(phi, gam, eso_gains, b0, limit_rad, step_rad, sample_time_s, n_steps,
+                        diverged_ratio, kp, kd):
+    """(ITAE [s²], overshoot, saturated time [s], diverged, diverged_at) of a plain pitch step
+    with gains (kp, kd); see hsv_controller.tuning for the definitions."""
+    inv_step = 1.0 / step_rad
+    t = sample_time_s
+    bound = diverged_ratio * step_rad
+    x1 = x2 = x3 = 0.0
+    eso = _EK.EsoState(0.0, 0.0, 0.0, 0.0, 0.0, 0)
+    u = 0.0
+    itae = 0.0
+    peak = 0.0
+    n_sat = 0
+    for k in range(n_steps + 1):
+        if not abs(x1) <= bound:          # also catches NaN
+            return math.inf, math.inf, n_sat * t, True, k
+        itae += k * abs(step_rad - x1)
+        if x1 > peak:
+            peak = x1
+        if k == n_steps:
+            break
+        x1, x2, x3, eso, u, u_cmd = tuning_loop_step(phi, gam, eso_gains, b0, kp, kd, step_rad,
+                                                     x1, x2, x3, eso, u, k == 0, limit_rad)
+        if abs(u_cmd) > limit_rad:
+            n_sat += 1
+    return itae * t * t * inv_step, peak * inv_step - 1.0, n_sat * t, False, n_steps
+
+
+@njit
+def tuning_costs(phi, gam, eso_gains, b0, limit_rad, step_rad, sample_time_s, n_steps,
+                 diverged_ratio, diverged_cost, os_allow, w_os, w_sat, kp, kd):
+    """J = ITAE + w_os max(0, OS − OS_allow) + w_sat T_sat for each (kp[i], kd[i]) (diverged:
+    diverged_cost (2 − k/N)): a whole population of the optimiser in one call."""
+    out = np.empty(kp.shape[0])
+    for i in range(kp.shape[0]):
+        itae, os_, sat, div, at = tuning_step_metrics(phi, gam, eso_gains, b0, limit_rad,
+                                                      step_rad, sample_time_s, n_steps,
+                                                      diverged_ratio, kp[i], kd[i])
+        if div:
+            out[i] = diverged_cost * (2.0 - at / n_steps)
+        else:
+            excess = os_ - os_allow
+            out[i] = itae + w_os * (excess if excess > 0.0 else 0.0) + w_sat * sat
+    return out

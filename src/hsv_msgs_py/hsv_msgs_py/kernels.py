@@ -1,0 +1,100 @@
+"""Compiled-kernel conventions and the few kernels several packages share (ROS-free).
+
+Every package keeps its per-sample math in a ``kernels.py`` of ``@njit`` functions on float64,
+int64, numpy arrays and NamedTuples: no dataclasses, no Python callables and no exceptions in
+the hot path (a kernel returns a status code; the Python layer turns it into a one-line
+error). :func:`njit` is the one decorator they use: ``numba.njit(cache=True, nogil=True)``,
+never ``fastmath``; a kernel that takes arrays (or NamedTuples holding arrays) is declared
+``inline='always'``, because passing arrays through a chain of compiled calls costs a pair of
+atomic reference-count updates per array and call (measured: 3 ns against 27 ns for the b0
+lookup), which inlining lets numba prune. Without fastmath a compiled kernel computes the same
+IEEE operations in the same order as its ``.py_func``, so results are reproducible bit for
+bit (tests compare the two). With
+``NUMBA_DISABLE_JIT=1`` every kernel runs as plain Python (debugging, coverage).
+
+Shared here because the plant, the observer and the controller all need them:
+
+* :func:`interp_clamped`: piecewise-linear interpolation, constant outside the table (the
+  semantics of ``numpy.interp``), for the design schedule, the b0 table and the ADRC gains;
+* :class:`B0Table` and :func:`b0_radps2`: the observer's input gain b0 = a4 of eq. (15) as data
+  (docs/model.md, "Design schedule"), either a time table from the design schedule or the live
+  a4 = q̄ S c̄ c_e / J_z from the dynamic pressure.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+try:
+    import numba as _numba
+except ImportError:  # pragma: no cover - numba is a pinned dependency; this is for tooling
+    _numba = None
+
+__all__ = ['njit', 'interp_clamped', 'B0Table', 'b0_radps2', 'as_float_array',
+           'B0_SCHEDULE', 'B0_LIVE']
+
+
+def njit(fn=None, **options):
+    """``numba.njit(cache=True, nogil=True)``: the project's only kernel decorator."""
+    opts = {'cache': True, 'nogil': True, **options}
+    if opts.get('fastmath'):
+        raise ValueError('fastmath is not allowed: kernels must be reproducible bit for bit')
+
+    def wrap(f):
+        if _numba is None:  # pragma: no cover
+            f.py_func = f
+            return f
+        return _numba.njit(**opts)(f)
+    return wrap if fn is None else wrap(fn)
+
+
+def as_float_array(values) -> np.ndarray:
+    """A writable, C-contiguous float64 copy: the one array type the kernels are compiled for."""
+    return np.array(values, dtype=np.float64, order='C', copy=True).reshape(-1)
+
+
+@njit(inline='always')
+def interp_clamped(x, xs, ys):
+    """ys interpolated linearly at x between the strictly increasing knots xs; ys[0] before
+    xs[0] and ys[-1] after xs[-1] (numpy.interp's semantics). One knot: a constant."""
+    n = xs.shape[0]
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[n - 1]:
+        return ys[n - 1]
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:          # bisection: xs[lo] <= x < xs[hi]
+        mid = (lo + hi) >> 1
+        if xs[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    w = (x - xs[lo]) / (xs[hi] - xs[lo])
+    return ys[lo] + w * (ys[hi] - ys[lo])
+
+
+B0_SCHEDULE = 0     # b0 from the design schedule, interpolated in time
+B0_LIVE = 1         # b0 = a4 from the live dynamic pressure
+
+
+class B0Table(NamedTuple):
+    """The observer's input gain b0 as data.
+
+    ``mode`` B0_SCHEDULE: b0(t) = interp(t; times_s, a4_radps2). B0_LIVE: b0 = gain_per_pa · q̄
+    with gain_per_pa = S c̄ c_e / J_z of the nominal vehicle [1/(s² Pa)].
+    """
+
+    mode: int
+    times_s: np.ndarray
+    a4_radps2: np.ndarray
+    gain_per_pa: float
+
+
+@njit(inline='always')
+def b0_radps2(table, t_s, qbar_pa):
+    """b0 [1/s²] at time t_s [s] and dynamic pressure q̄ [Pa] (q̄ used only in live mode)."""
+    if table.mode == B0_LIVE:
+        return table.gain_per_pa * qbar_pa
+    return interp_clamped(t_s, table.times_s, table.a4_radps2)

@@ -1,0 +1,54 @@
+"""Structured status from a node process to its supervisor: JSON lines on a pipe (ROS-free).
+
+The supervisor (:mod:`hsv_msgs_py.supervisor`) opens a pipe per process and passes its write
+end as the file descriptor named by ``$HSV_STATUS_FD``; a node reports what the orchestrator
+needs to know (progress, warnings, the end of the run, a failure) with :func:`report`, one JSON
+object per line, never mixed with its log output. Without the variable (a node started by hand)
+:func:`report` does nothing.
+
+Kinds used in this project: ``progress`` {t_s, messages, wall_s}, ``warning`` {text},
+``complete`` {t_s, loop_wall_s, messages}, ``failed`` {reason, code}, ``bag`` {path, readable,
+t_last_s, messages, error}, ``ready`` {role}.
+"""
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+__all__ = ['STATUS_FD_VAR', 'report', 'parse']
+
+STATUS_FD_VAR = 'HSV_STATUS_FD'
+_stream = None
+_disabled = False
+
+
+def report(kind: str, **fields: Any) -> None:
+    """Send ``{"kind": kind, **fields}`` to the supervisor (no-op without a status pipe)."""
+    global _stream, _disabled
+    if _disabled:
+        return
+    if _stream is None:
+        fd = os.environ.get(STATUS_FD_VAR)
+        if not fd:
+            _disabled = True
+            return
+        try:
+            _stream = os.fdopen(int(fd), 'w', buffering=1, encoding='utf-8', closefd=False)
+        except (OSError, ValueError):
+            _disabled = True
+            return
+    try:
+        _stream.write(json.dumps({'kind': kind, **fields}, allow_nan=True) + '\n')
+        _stream.flush()
+    except (OSError, ValueError):
+        _disabled = True           # the supervisor is gone: nobody to tell
+
+
+def parse(line: str) -> dict[str, Any] | None:
+    """A status line back as a dict (None for a line that is not one)."""
+    try:
+        out = json.loads(line)
+    except ValueError:
+        return None
+    return out if isinstance(out, dict) and 'kind' in out else None

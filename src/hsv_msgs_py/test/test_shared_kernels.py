@@ -1,0 +1,218 @@
+"""The kernels several packages share (hsv_msgs_py.kernels) and the b0 parameters (hsv_msgs_py.b0).
+
+Verifies: every compiled kernel of hsv_msgs_py.kernels equals its plain-Python ``.py_func`` bit
+for bit (representative and edge inputs); interp_clamped has numpy.interp's semantics (constant
+outside, exact at the knots, one knot = constant) and values; b0_radps2 in schedule and live
+mode; the kernel decorator refuses fastmath; B0Config's defaults are the values the plant
+computes (a4 at the design point, S c̄ c_e / J_z of the nominal vehicle); B0Config validation and
+compile_b0.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hsv_msgs_py import kernels as K
+from hsv_msgs_py.b0 import (DESIGN_POINT_A4_RADPS2, NOMINAL_A4_PER_PA, B0Config, compile_b0)
+from hsv_msgs_py.config import ConfigError, flatten, from_flat
+from hsv_msgs_py.kernels import B0_LIVE, B0_SCHEDULE, B0Table, as_float_array
+
+# No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
+# .py_func, so the two agree bit for bit (hsv_msgs_py.kernels docstring); the brief's bound is
+# 1e-12, exact equality holds and is what is asserted.
+KERNEL_TOL = 0.0
+# interp_clamped computes ys[lo] + w (ys[hi] − ys[lo]) with w = (x − xs[lo]) / Δx, numpy.interp
+# slope · (x − xs[lo]) + ys[lo]: a different order of the same few operations, a few ulps apart.
+NUMPY_INTERP_REL_TOL = 1e-14
+# DESIGN_POINT_A4_RADPS2 is a4 at the design point written with 6 decimals.
+A4_DECIMALS = 6
+# NOMINAL_A4_PER_PA is S c̄ c_e / J_z written as a 17-digit literal: rounding only.
+A4_PER_PA_REL_TOL = 1e-12
+
+
+# -- compiled vs plain Python ----------------------------------------------------------------
+
+def _leaf_difference(a, b) -> float:
+    """|a − b| / max(1, |a|, |b|) for numbers (relative above 1, absolute below); NaN equals NaN
+    and equal infinities agree; anything else that differs is inf."""
+    a_bool, b_bool = isinstance(a, (bool, np.bool_)), isinstance(b, (bool, np.bool_))
+    if a_bool or b_bool:
+        return 0.0 if a_bool and b_bool and bool(a) == bool(b) else math.inf
+    a, b = float(a), float(b)
+    if a == b or (math.isnan(a) and math.isnan(b)):
+        return 0.0
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.inf
+    return abs(a - b) / max(1.0, abs(a), abs(b))
+
+
+def result_difference(compiled, plain) -> float:
+    """Largest leaf difference of two kernel results (tuples and NamedTuples field by field,
+    arrays element by element); inf on a different structure or NamedTuple class."""
+    if isinstance(compiled, tuple) or isinstance(plain, tuple):
+        if type(compiled) is not type(plain) and (hasattr(compiled, '_fields')
+                                                 or hasattr(plain, '_fields')):
+            return math.inf
+        if not (isinstance(compiled, tuple) and isinstance(plain, tuple)) \
+                or len(compiled) != len(plain):
+            return math.inf
+        return max((result_difference(a, b) for a, b in zip(compiled, plain)), default=0.0)
+    if isinstance(compiled, np.ndarray) or isinstance(plain, np.ndarray):
+        a, b = np.asarray(compiled), np.asarray(plain)
+        if a.shape != b.shape:
+            return math.inf
+        return max((_leaf_difference(x, y) for x, y in zip(a.ravel(), b.ravel())), default=0.0)
+    return _leaf_difference(compiled, plain)
+
+
+def _kernels(module) -> set[str]:
+    """Names of the compiled kernels defined in ``module`` (not the ones it imports)."""
+    return {name for name, obj in vars(module).items()
+            if hasattr(obj, 'py_func') and obj.py_func.__module__ == module.__name__}
+
+
+def _schedule(times, values) -> B0Table:
+    return B0Table(B0_SCHEDULE, as_float_array(times), as_float_array(values), 0.0)
+
+
+TIMES = as_float_array([0.0, 35.0, 45.0, 55.0, 75.0, 100.0, 150.0])
+VALUES = as_float_array([2.816581, 2.440023, 2.070318, 1.736571, 1.456945, 2.091249, 3.310077])
+ONE_KNOT = (as_float_array([10.0]), as_float_array([4.0]))
+PROBES = [-1e9, -5.0, 0.0, 1e-12, 17.3, 35.0, 40.0, 44.999999, 45.0, 87.5, 149.9, 150.0, 150.1,
+          1e9, math.inf, -math.inf]
+
+CASES = {
+    'interp_clamped': (
+        [(f'table at t = {t!r}', (t, TIMES, VALUES)) for t in PROBES]
+        + [(f'one knot at t = {t!r}', (t, *ONE_KNOT)) for t in (-3.0, 10.0, 99.0)]
+        + [('NaN time', (math.nan, TIMES, VALUES))]),
+    'b0_radps2': (
+        [(f'schedule at t = {t!r}', (_schedule(TIMES, VALUES), t, 5.0e4)) for t in PROBES]
+        + [(f'live at q = {q!r}', (B0Table(B0_LIVE, as_float_array([0.0]), as_float_array([0.0]),
+                                           NOMINAL_A4_PER_PA), 12.0, q))
+           for q in (0.0, 112_160.4, 5.0e4, -1.0, math.nan)]),
+}
+
+
+def test_every_kernel_has_cases():
+    assert _kernels(K) == set(CASES)
+
+
+@pytest.mark.parametrize('name', sorted(CASES))
+def test_compiled_kernel_equals_py_func(name):
+    kernel = getattr(K, name)
+    worst = 0.0
+    for label, args in CASES[name]:
+        d = result_difference(kernel(*args), kernel.py_func(*args))
+        assert d <= KERNEL_TOL, f'{name}, {label}: compiled and py_func differ by {d!r}'
+        worst = max(worst, d)
+    print(f'\n{name}: largest compiled vs py_func difference {worst!r} '
+          f'({len(CASES[name])} inputs)')
+
+
+def test_decorator_refuses_fastmath():
+    with pytest.raises(ValueError, match='fastmath'):
+        K.njit(fastmath=True)
+
+
+# -- interp_clamped --------------------------------------------------------------------------
+
+def test_interp_clamped_is_numpy_interp():
+    rng = np.random.default_rng(20_250_101)
+    knots = np.cumsum(rng.uniform(0.1, 3.0, 40))
+    values = rng.normal(size=40)
+    xs, ys = as_float_array(knots), as_float_array(values)
+    probes = np.concatenate([rng.uniform(knots[0] - 5, knots[-1] + 5, 2000), knots])
+    worst = 0.0
+    for x in probes:
+        got, want = K.interp_clamped(float(x), xs, ys), float(np.interp(x, knots, values))
+        worst = max(worst, abs(got - want) / max(1.0, abs(want)))
+    print(f'\ninterp_clamped vs numpy.interp: largest difference {worst:.2e}')
+    assert worst <= NUMPY_INTERP_REL_TOL
+    for x, y in zip(knots, values):               # exact at the knots
+        assert K.interp_clamped(float(x), xs, ys) == y
+    assert K.interp_clamped(-1e6, xs, ys) == values[0]
+    assert K.interp_clamped(1e6, xs, ys) == values[-1]
+
+
+def test_interp_clamped_constant_outside_and_with_one_knot():
+    assert K.interp_clamped(-5.0, TIMES, VALUES) == VALUES[0]
+    assert K.interp_clamped(500.0, TIMES, VALUES) == VALUES[-1]
+    assert K.interp_clamped(40.0, TIMES, VALUES) == pytest.approx(
+        0.5 * (VALUES[1] + VALUES[2]), rel=NUMPY_INTERP_REL_TOL)
+    for t in (-3.0, 10.0, 99.0):
+        assert K.interp_clamped(t, *ONE_KNOT) == 4.0
+
+
+# -- b0 ----------------------------------------------------------------------------------------
+
+def test_b0_schedule_interpolates_in_time_and_ignores_qbar():
+    table = _schedule(TIMES, VALUES)
+    assert K.b0_radps2(table, 40.0, 1.0) == K.b0_radps2(table, 40.0, 9e9) \
+        == K.interp_clamped(40.0, TIMES, VALUES)
+    assert K.b0_radps2(table, -3.0, 0.0) == VALUES[0]
+    assert K.b0_radps2(table, 170.0, 0.0) == VALUES[-1]
+
+
+def test_b0_live_is_gain_times_qbar_and_ignores_time():
+    table = compile_b0(B0Config(source='live'))
+    assert table.mode == B0_LIVE
+    for t in (0.0, 77.0, 1e4):
+        assert K.b0_radps2(table, t, 112_160.4) == NOMINAL_A4_PER_PA * 112_160.4
+
+
+def test_b0_config_defaults_equal_the_plant_values():
+    from hsv_plant.linearize import fin_effectiveness_radps2, linear_coefficients
+    from hsv_plant.trim import trim
+    from hsv_plant.vehicle import WingedCone
+
+    tp = trim(33_528.0, 4590.0, 0.0)
+    a4 = linear_coefficients(33_528.0, 4590.0, 0.0, tp.alpha_rad).a4
+    assert DESIGN_POINT_A4_RADPS2 == round(a4, A4_DECIMALS)
+    v = WingedCone()
+    per_pa = v.area_m2 * v.chord_m * v.fin_moment_slope_per_rad / v.inertia_kgm2
+    assert NOMINAL_A4_PER_PA == pytest.approx(per_pa, rel=A4_PER_PA_REL_TOL)
+    assert NOMINAL_A4_PER_PA == pytest.approx(fin_effectiveness_radps2(1.0),
+                                              rel=A4_PER_PA_REL_TOL)
+    cfg = B0Config()
+    assert (cfg.source, cfg.feature_times_s, cfg.a4_radps2, cfg.live_gain_per_pa) == (
+        'schedule', (0.0,), (DESIGN_POINT_A4_RADPS2,), NOMINAL_A4_PER_PA)
+    # A default B0Config is the constant design-point a4 at every time.
+    table = compile_b0(cfg)
+    for t in (0.0, 77.0, 1e4):
+        assert K.b0_radps2(table, t, 0.0) == DESIGN_POINT_A4_RADPS2
+
+
+def test_compile_b0_and_flat_round_trip():
+    cfg = B0Config(feature_times_s=(0.0, 35.0, 150.0), a4_radps2=(2.8, 2.4, 3.3))
+    table = compile_b0(cfg)
+    assert table.mode == B0_SCHEDULE and table.gain_per_pa == NOMINAL_A4_PER_PA
+    for arr, want in ((table.times_s, cfg.feature_times_s), (table.a4_radps2, cfg.a4_radps2)):
+        assert arr.dtype == np.float64 and arr.flags.c_contiguous and arr.flags.writeable
+        assert tuple(arr) == want
+    assert from_flat(B0Config, flatten(cfg)) == cfg      # what a node declares as parameters
+
+
+@pytest.mark.parametrize('kwargs, needle', [
+    ({'feature_times_s': (0.0, 10.0), 'a4_radps2': (2.8,)}, 'equal'),
+    ({'feature_times_s': (), 'a4_radps2': ()}, 'non-empty'),
+    ({'a4_radps2': (0.0,)}, r'a4_radps2\[0\]'),
+    ({'feature_times_s': (0.0, 5.0, 5.0), 'a4_radps2': (1.0, 1.0, 1.0)}, 'strictly increasing'),
+    ({'source': 'magic'}, 'source'),
+    ({'live_gain_per_pa': 0.0}, 'live_gain_per_pa'),
+])
+def test_b0_config_rejects_bad_values_in_one_line(kwargs, needle):
+    with pytest.raises(ConfigError, match=needle) as info:
+        B0Config(**kwargs)
+    assert '\n' not in str(info.value)
+
+
+def test_as_float_array_is_a_writable_contiguous_copy():
+    src = np.arange(6, dtype=np.int32).reshape(2, 3)[:, ::2]
+    out = as_float_array(src)
+    assert out.dtype == np.float64 and out.flags.c_contiguous and out.flags.writeable
+    assert out.tolist() == [0.0, 2.0, 3.0, 5.0]
+    out[0] = 99.0
+    assert src[0, 0] == 0

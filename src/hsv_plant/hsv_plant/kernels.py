@@ -1,0 +1,514 @@
+"""The plant's compiled kernels: every per-sample equation of the vehicle model lives here.
+
+Plain floats, int64, numpy arrays and NamedTuples, SI units and radians (docs/model.md gives
+the data and the check values). The Python layer (:mod:`hsv_plant.dynamics`,
+:mod:`hsv_plant.simulator`, :mod:`hsv_plant.trim`, ...) validates configuration, turns it into
+:class:`PlantParams` once (:func:`hsv_plant.dynamics.compile_plant`) and turns the status codes
+returned here into one-line errors.
+
+Contents, by the paper's equations:
+
+* :func:`aero_coefficients`, :func:`aero_partials`: C_L, C_D, C_M of the winged-cone fits, the
+  coefficients of eq. (2) (X = q̄ S C_D, Y = q̄ S C_L, M_z = q̄ S c̄ C_M);
+* :func:`density_kgpm3`, :func:`density_and_speed_of_sound`: the US76 table lookup (q̄ = ½ρV²);
+* :func:`state_derivative`: eq. (1), flat or spherical Earth, with the fin limit σ(δ)δ of
+  eq. (9), the disturbance moment M_gz = A sin(ω_d t + phase) and an optional first-order
+  actuator (lag, rate limit);
+* :func:`plant_step`: fixed-step RK4 over one sample with the fin held (zero-order hold),
+  ``substeps`` steps, piecewise across the arrival of a rate-limited fin;
+* :func:`plant_sample`: the outputs at t_k, including the true lumped disturbance of eqs.
+  (7)-(8) as the ESO (eq. 15) with input gain b0 sees it, f = ω̇(t_k⁻) − b0 δ_applied, and
+  the fit-validity box as a bitmask (:func:`validity_mask`);
+* :func:`trim_newton`: θ̇ = 0, ω̇ = 0 of eq. (1) solved for (α, δ) by a 2×2 Newton iteration
+  on the analytic partials.
+
+State order (index: symbol, unit): 0 V speed_mps, 1 θ flight_path_rad, 2 ω pitch_rate_radps,
+3 φ pitch_rad, 4 h altitude_m, 5 δ_a fin_actuator_rad (actuator output, lag model only).
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import math
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from hsv_msgs_py.kernels import b0_radps2, njit
+
+# Actuator models (PlantParams.actuator).
+ACT_IDEAL = 0       # the fin is the limited command, held over the sample
+ACT_LAG = 1         # first-order lag δ̇_a = (σ(δ_c)δ_c − δ_a)/τ, optionally rate limited
+ACT_RATE = 2        # pure rate limit: ramps to the command at the limited rate, then holds
+
+# Status bits returned by the kernels (0 = ok).
+STATUS_OK = 0
+STATUS_STATE_NOT_FINITE = 1     # a state variable is NaN or infinite
+STATUS_FIN_NOT_FINITE = 2       # the fin input is NaN or infinite
+STATUS_SPEED_NOT_POSITIVE = 4   # V <= 0
+STATUS_ALTITUDE_RANGE = 8       # h outside the US76 table
+STATUS_NO_TRIM = 16             # trim_newton did not converge
+
+# Fit-validity box bits (validity_mask).
+BOX_ALPHA = 1
+BOX_MACH = 2
+BOX_ALTITUDE = 4
+
+
+class AtmosphereTable(NamedTuple):
+    """US76 as cubic Hermite cells of ln ρ and a on a per-layer uniform grid (see
+    :mod:`hsv_plant.atmosphere`). ``coef`` rows: ln ρ c0..c3, then a c0..c3, per cell."""
+
+    h_lo_m: float
+    h_hi_m: float
+    starts_m: np.ndarray          # layer (segment) start altitudes
+    inv_steps_per_m: np.ndarray   # cells per metre in each segment
+    last_cells: np.ndarray        # int64: last cell index within each segment
+    offsets: np.ndarray           # int64: first cell of each segment in ``coef``
+    coef: np.ndarray              # (8, n_cells)
+
+
+class PlantParams(NamedTuple):
+    """Everything the plant kernels read, resolved once from the configuration (SI)."""
+
+    mass_kg: float                # plant m = nominal × mass_scale
+    inertia_kgm2: float           # plant J_z = nominal × inertia_scale
+    inv_mass_per_kg: float
+    inv_inertia_per_kgm2: float
+    half_area_m2: float           # S / 2
+    chord_m: float                # c̄
+    fin_slope_per_rad: float      # c_e
+    g_mps2: float                 # flat-Earth gravity
+    earth_radius_m: float         # R_E (spherical option)
+    mu_m3ps2: float               # μ (spherical option)
+    spherical: bool
+    fin_limit_rad: float          # σ(δ)δ limit, eq. (9)
+    actuator: int                 # ACT_IDEAL, ACT_LAG, ACT_RATE
+    tau_s: float                  # actuator time constant (lag model)
+    rate_limit_radps: float       # actuator rate limit (inf: none)
+    disturbance_amplitude_nm: float
+    disturbance_frequency_radps: float
+    disturbance_phase_rad: float
+    sample_time_s: float          # T
+    substeps: int                 # RK4 steps per sample
+
+
+class PlantState(NamedTuple):
+    """The plant at sample k (t_k = k T)."""
+
+    k: int
+    speed_mps: float
+    flight_path_rad: float
+    pitch_rate_radps: float
+    pitch_rad: float
+    altitude_m: float
+    fin_actuator_rad: float       # lag: actuator state; rate: actuator output at t_k
+    fin_command_rad: float        # last command received, before the limit
+    fin_held_rad: float           # limited command held over [t_k−1, t_k]
+    fin_rate_radps: float         # rate model: actuator rate at t_k⁻
+
+
+class PlantSample(NamedTuple):
+    """Everything known at sample k (SI; measured values carry ``_measured``)."""
+
+    k: int
+    t_s: float
+    pitch_measured_rad: float           # φ + noise
+    pitch_rate_measured_radps: float    # ω + noise
+    fin_command_rad: float              # last command received (before the limit)
+    fin_applied_rad: float              # fin acting at t_k (held over the interval that ended)
+    fin_rate_radps: float               # actuator δ̇ at t_k (left limit), 0 if ideal
+    speed_mps: float
+    flight_path_rad: float
+    altitude_m: float
+    pitch_rate_radps: float
+    pitch_rad: float
+    alpha_rad: float
+    dynamic_pressure_pa: float
+    mach: float
+    disturbance_moment_nm: float        # M_gz(t_k)
+    pitch_accel_radps2: float           # ω̇(t_k⁻) with fin_applied_rad
+    b0_radps2: float                    # b0(t_k) the lumped disturbance is taken with
+    lumped_disturbance_radps2: float    # f = ω̇ − b0 fin_applied (eqs. 7-8 as the ESO sees it)
+
+
+# ---------------------------------------------------------------------------------------------
+# Aerodynamics, eq. (2)
+
+
+@njit
+def aero_coefficients(alpha_rad, fin_rad, omega_radps, speed_mps, chord_m, fin_slope_per_rad):
+    """(C_L, C_D, C_M) of the winged-cone fits; ``fin_rad`` is the applied (limited) fin."""
+    a = alpha_rad
+    c_lift = 0.6203 * a
+    c_drag = (0.6450 * a + 0.0043378) * a + 0.003772
+    c_moment = ((-0.035 * a + 0.036617) * a + 5.3261e-6                       # static
+                + chord_m / (2.0 * speed_mps) * omega_radps
+                * ((-6.796 * a + 0.3015) * a - 0.2289)                        # pitch damping
+                + fin_slope_per_rad * (fin_rad - a))                          # fin
+    return c_lift, c_drag, c_moment
+
+
+@njit
+def aero_partials(alpha_rad, omega_radps, speed_mps, chord_m, fin_slope_per_rad):
+    """Analytic (∂C_L/∂α, ∂C_M/∂α, ∂C_M/∂ω, ∂C_M/∂δ) of :func:`aero_coefficients`."""
+    a = alpha_rad
+    damping_factor = chord_m / (2.0 * speed_mps)
+    dcm_dalpha = (-0.070 * a + 0.036617
+                  + damping_factor * omega_radps * (-13.592 * a + 0.3015)
+                  - fin_slope_per_rad)
+    dcm_domega = damping_factor * ((-6.796 * a + 0.3015) * a - 0.2289)
+    return 0.6203, dcm_dalpha, dcm_domega, fin_slope_per_rad
+
+
+@njit
+def moment_trim_fin_rad(alpha_rad, omega_radps, speed_mps, chord_m, fin_slope_per_rad):
+    """Fin δ with C_M(α, ω, δ) = 0; exact, since C_M is affine in δ."""
+    c_moment = aero_coefficients(alpha_rad, 0.0, omega_radps, speed_mps, chord_m,
+                                 fin_slope_per_rad)[2]
+    return -c_moment / fin_slope_per_rad
+
+
+# ---------------------------------------------------------------------------------------------
+# Atmosphere (US76 table lookup)
+#
+# The table is a constant of the model, shipped with the package (hsv_plant.atmosphere builds
+# it from ambiance), so the kernels read it as module constants that numba freezes into the
+# compiled code: no array travels through the call chain of the plant's step. Its SHA-256 is
+# written here, so that a rebuilt table changes this file and with it numba's cache key.
+
+ATMOSPHERE_TABLE_FILE = Path(__file__).resolve().parent / 'data' / 'us76_table.npz'
+ATMOSPHERE_TABLE_SHA256 = '24d939a70bbafd68eb5b304862f49cade1c28219a07b8a59b11fbd8657fc7658'
+
+
+def load_atmosphere_table(path: Path = ATMOSPHERE_TABLE_FILE,
+                          expect_sha256: str | None = ATMOSPHERE_TABLE_SHA256) -> AtmosphereTable:
+    """The shipped table; raises RuntimeError if the file is not the one this module expects."""
+    data = path.read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
+    if expect_sha256 is not None and digest != expect_sha256:
+        raise RuntimeError(f'{path} has SHA-256 {digest}, but hsv_plant.kernels expects '
+                           f'{expect_sha256}: update ATMOSPHERE_TABLE_SHA256 after rebuilding '
+                           'the table (python -m hsv_plant.atmosphere --write)')
+    with np.load(io.BytesIO(data)) as npz:
+        values = []
+        for name in AtmosphereTable._fields:
+            arr = npz[name]
+            values.append(float(arr) if arr.ndim == 0 else
+                          np.array(arr, dtype=arr.dtype, order='C', copy=True))
+    return AtmosphereTable(*values)
+
+
+_ATM = load_atmosphere_table()
+ATM_H_LO_M = _ATM.h_lo_m
+ATM_H_HI_M = _ATM.h_hi_m
+_ATM_STARTS = _ATM.starts_m
+_ATM_INV_STEPS = _ATM.inv_steps_per_m
+_ATM_LAST_CELLS = _ATM.last_cells
+_ATM_OFFSETS = _ATM.offsets
+_ATM_COEF = _ATM.coef
+_ATM_SEGMENTS = _ATM_STARTS.shape[0]
+
+
+@njit
+def _atmosphere_cell(h_m):
+    """(cell index j, local coordinate s ∈ [0, 1]) of altitude h inside the table."""
+    seg = 0
+    while seg + 1 < _ATM_SEGMENTS and _ATM_STARTS[seg + 1] <= h_m:
+        seg += 1
+    u = (h_m - _ATM_STARTS[seg]) * _ATM_INV_STEPS[seg]
+    i = int(u)
+    if i > _ATM_LAST_CELLS[seg]:
+        i = _ATM_LAST_CELLS[seg]
+    return _ATM_OFFSETS[seg] + i, u - i
+
+
+@njit
+def altitude_in_table(h_m):
+    """True if h [m] lies inside the table (False for NaN)."""
+    return ATM_H_LO_M <= h_m <= ATM_H_HI_M
+
+
+@njit
+def density_kgpm3(h_m):
+    """ρ(h) [kg/m³] of US76; h must be inside the table (:func:`altitude_in_table`)."""
+    j, s = _atmosphere_cell(h_m)
+    c = _ATM_COEF
+    return math.exp(c[0, j] + s * (c[1, j] + s * (c[2, j] + s * c[3, j])))
+
+
+@njit
+def density_and_speed_of_sound(h_m):
+    """(ρ [kg/m³], a [m/s]) of US76 with one table lookup; h must be inside the table."""
+    j, s = _atmosphere_cell(h_m)
+    c = _ATM_COEF
+    return (math.exp(c[0, j] + s * (c[1, j] + s * (c[2, j] + s * c[3, j]))),
+            c[4, j] + s * (c[5, j] + s * (c[6, j] + s * c[7, j])))
+
+
+# ---------------------------------------------------------------------------------------------
+# Equations of motion, eq. (1)
+
+
+@njit
+def saturate_fin(fin_rad, limit_rad):
+    """σ(δ)δ of eq. (9): the fin clipped to [−limit, +limit]."""
+    if fin_rad > limit_rad:
+        return limit_rad
+    if fin_rad < -limit_rad:
+        return -limit_rad
+    return fin_rad
+
+
+@njit
+def disturbance_moment_nm(t_s, p):
+    """External pitch moment M_gz(t) = A sin(ω_d t + phase) of eq. (1)."""
+    if p.disturbance_amplitude_nm == 0.0:
+        return 0.0
+    return p.disturbance_amplitude_nm * math.sin(p.disturbance_frequency_radps * t_s
+                                                 + p.disturbance_phase_rad)
+
+
+@njit
+def gravity_mps2(p, altitude_m, speed_mps):
+    """(g, g_net) of eq. (1): g in V̇ and g_net = g − V²/r in θ̇ (spherical Earth, g = μ/r²,
+    r = R_E + h), or the constant flat-Earth g for both (the paper's form)."""
+    if p.spherical:
+        r = p.earth_radius_m + altitude_m
+        g = p.mu_m3ps2 / (r * r)
+        return g, g - speed_mps * speed_mps / r
+    return p.g_mps2, p.g_mps2
+
+
+@njit
+def state_derivative(t_s, speed, theta, omega, phi, h, fin_act, fin_in, p):
+    """d/dt of (V, θ, ω, φ, h, δ_a) by eq. (1), and a status code.
+
+    Ideal and rate-limited actuators: ``fin_in`` is the fin (limited here), ``fin_act`` is
+    ignored and its derivative is 0. Lag model: ``fin_act`` is the actuator output (limited
+    here) and ``fin_in`` the command driving it. On a bad state (not finite, V <= 0, h outside
+    the atmosphere) the derivative is zero and the status says why.
+    """
+    lim = p.fin_limit_rad
+    lag = p.actuator == ACT_LAG
+    if lag:
+        fin_cmd = saturate_fin(fin_in, lim)
+        fin = saturate_fin(fin_act, lim)
+        check = speed + theta + omega + phi + h + fin_act + fin_in
+    else:
+        fin = fin_cmd = saturate_fin(fin_in, lim)
+        check = speed + theta + omega + phi + h + fin_in
+    if not (math.isfinite(check) and speed > 0.0):     # one test for the whole state
+        status = 0
+        if not math.isfinite(fin_in):
+            status |= STATUS_FIN_NOT_FINITE
+        if not math.isfinite(speed + theta + omega + phi + h + (fin_act if lag else 0.0)):
+            status |= STATUS_STATE_NOT_FINITE
+        if not speed > 0.0 and math.isfinite(speed):
+            status |= STATUS_SPEED_NOT_POSITIVE
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, status
+    if not altitude_in_table(h):
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, STATUS_ALTITUDE_RANGE
+
+    q_s = p.half_area_m2 * density_kgpm3(h) * speed * speed       # q̄ S, q̄ = ½ ρ V²
+    c_lift, c_drag, c_moment = aero_coefficients(phi - theta, fin, omega, speed, p.chord_m,
+                                                 p.fin_slope_per_rad)
+    sin_t = math.sin(theta)
+    g, g_net = gravity_mps2(p, h, speed)
+    moment = q_s * p.chord_m * c_moment                 # M_z
+    if p.disturbance_amplitude_nm != 0.0:
+        moment += disturbance_moment_nm(t_s, p)         # + M_gz
+    speed_dot = -q_s * c_drag * p.inv_mass_per_kg - g * sin_t
+    theta_dot = (q_s * c_lift * p.inv_mass_per_kg - g_net * math.cos(theta)) / speed
+    omega_dot = moment * p.inv_inertia_per_kgm2
+    fin_dot = 0.0
+    if lag:
+        fin_dot = (fin_cmd - fin_act) / p.tau_s
+        if fin_dot > p.rate_limit_radps:
+            fin_dot = p.rate_limit_radps
+        elif fin_dot < -p.rate_limit_radps:
+            fin_dot = -p.rate_limit_radps
+    return speed_dot, theta_dot, omega_dot, omega, speed * sin_t, fin_dot, STATUS_OK
+
+
+@njit
+def _rk4(t, v, th, w, ph, al, dl, h, u0, um, u1, p):
+    """One classical RK4 step of length h; fin input u0, um, u1 at t, t + h/2, t + h."""
+    a1, b1, c1, d1, e1, g1, s1 = state_derivative(t, v, th, w, ph, al, dl, u0, p)
+    hh = 0.5 * h
+    a2, b2, c2, d2, e2, g2, s2 = state_derivative(
+        t + hh, v + hh * a1, th + hh * b1, w + hh * c1, ph + hh * d1, al + hh * e1,
+        dl + hh * g1, um, p)
+    a3, b3, c3, d3, e3, g3, s3 = state_derivative(
+        t + hh, v + hh * a2, th + hh * b2, w + hh * c2, ph + hh * d2, al + hh * e2,
+        dl + hh * g2, um, p)
+    a4, b4, c4, d4, e4, g4, s4 = state_derivative(
+        t + h, v + h * a3, th + h * b3, w + h * c3, ph + h * d3, al + h * e3, dl + h * g3,
+        u1, p)
+    h6 = h / 6.0
+    return (v + h6 * (a1 + 2.0 * (a2 + a3) + a4), th + h6 * (b1 + 2.0 * (b2 + b3) + b4),
+            w + h6 * (c1 + 2.0 * (c2 + c3) + c4), ph + h6 * (d1 + 2.0 * (d2 + d3) + d4),
+            al + h6 * (e1 + 2.0 * (e2 + e3) + e4), dl + h6 * (g1 + 2.0 * (g2 + g3) + g4),
+            s1 | s2 | s3 | s4)
+
+
+@njit
+def plant_step(p, s, fin_cmd_rad):
+    """Advance from t_k to t_k+1 with ``fin_cmd_rad`` held (limited by eq. 9); returns
+    (state at k+1, status). On a non-zero status the returned state is ``s`` unchanged."""
+    if not math.isfinite(fin_cmd_rad):
+        return s, STATUS_FIN_NOT_FINITE
+    u = saturate_fin(fin_cmd_rad, p.fin_limit_rad)
+    T = p.sample_time_s
+    t0 = s.k * T
+    v, th, w, ph, al, dl = (s.speed_mps, s.flight_path_rad, s.pitch_rate_radps, s.pitch_rad,
+                            s.altitude_m, s.fin_actuator_rad)
+    status = 0
+    fin_act = dl
+    fin_rate = 0.0
+    if p.actuator == ACT_RATE:
+        # The fin ramps from δ_k to u at the rate limit, then holds; RK4 is split at the
+        # arrival time so that each piece has a smooth input.
+        rate = p.rate_limit_radps
+        start = s.fin_actuator_rad
+        delta = u - start
+        t_arrive = abs(delta) / rate
+        slope = math.copysign(rate, delta)
+        n = p.substeps
+        for piece in range(2):
+            if piece == 0:
+                if not t_arrive > 0.0:
+                    continue
+                a, b, c0, sl = 0.0, min(t_arrive, T), start, slope
+            else:
+                if not t_arrive < T:
+                    continue
+                a, b, c0, sl = t_arrive, T, u, 0.0
+            m = max(1, math.ceil(n * (b - a) / T - 1e-9))
+            h = (b - a) / m
+            for i in range(m):
+                ta = a + i * h
+                if sl != 0.0:
+                    v, th, w, ph, al, dl, st = _rk4(t0 + ta, v, th, w, ph, al, dl, h,
+                                                    c0 + sl * ta, c0 + sl * (ta + 0.5 * h),
+                                                    c0 + sl * (ta + h), p)
+                else:
+                    v, th, w, ph, al, dl, st = _rk4(t0 + ta, v, th, w, ph, al, dl, h, c0, c0,
+                                                    c0, p)
+                status |= st
+        if t_arrive >= T:
+            fin_act = start + slope * T
+            fin_rate = slope if delta != 0.0 else 0.0
+        else:
+            fin_act = u
+            fin_rate = 0.0
+        dl = fin_act
+    else:
+        h = T / p.substeps
+        for i in range(p.substeps):
+            v, th, w, ph, al, dl, st = _rk4(t0 + i * h, v, th, w, ph, al, dl, h, u, u, u, p)
+            status |= st
+        fin_act = dl
+    if status != 0:
+        return s, status
+    return PlantState(s.k + 1, v, th, w, ph, al, fin_act, fin_cmd_rad, u, fin_rate), STATUS_OK
+
+
+@njit
+def validity_mask(alpha_rad, mach, altitude_m, box):
+    """Bits (BOX_ALPHA, BOX_MACH, BOX_ALTITUDE) of the fit box ``box`` = (α_lo, α_hi, M_lo,
+    M_hi, h_lo, h_hi) that the condition is outside of (NaN counts as outside)."""
+    mask = 0
+    if not box[0] <= alpha_rad <= box[1]:
+        mask |= BOX_ALPHA
+    if not box[2] <= mach <= box[3]:
+        mask |= BOX_MACH
+    if not box[4] <= altitude_m <= box[5]:
+        mask |= BOX_ALTITUDE
+    return mask
+
+
+@njit(inline='always')
+def plant_sample(p, b0_table, s, noise_pitch_rad, noise_rate_radps):
+    """The sample at t_k = k T (outputs of the plant node) and a status code.
+
+    The fin applied at t_k is the one that acted over [t_k−1, t_k]; ω̇ is its left limit, and
+    the true lumped disturbance is f = ω̇ − b0(t_k) δ_applied (eqs. 7-8 as the ESO sees it).
+    """
+    t = s.k * p.sample_time_s
+    v, th, w, ph, h = (s.speed_mps, s.flight_path_rad, s.pitch_rate_radps, s.pitch_rad,
+                       s.altitude_m)
+    if p.actuator == ACT_RATE:
+        fin_applied = s.fin_actuator_rad
+        d = state_derivative(t, v, th, w, ph, h, 0.0, fin_applied, p)
+        fin_rate = s.fin_rate_radps
+    elif p.actuator == ACT_LAG:
+        d = state_derivative(t, v, th, w, ph, h, s.fin_actuator_rad, s.fin_held_rad, p)
+        fin_applied = saturate_fin(s.fin_actuator_rad, p.fin_limit_rad)
+        fin_rate = d[5]
+    else:
+        fin_applied = s.fin_held_rad
+        d = state_derivative(t, v, th, w, ph, h, 0.0, fin_applied, p)
+        fin_rate = 0.0
+    status = d[6]
+    if status != 0:
+        nan = math.nan
+        return PlantSample(s.k, t, nan, nan, s.fin_command_rad, fin_applied, fin_rate, v, th, h,
+                           w, ph, ph - th, nan, nan, nan, nan, nan, nan), status
+    rho, sound = density_and_speed_of_sound(h)
+    qbar = 0.5 * rho * v * v
+    b0 = b0_radps2(b0_table, t, qbar)
+    omega_dot = d[2]
+    return PlantSample(s.k, t, ph + noise_pitch_rad, w + noise_rate_radps, s.fin_command_rad,
+                       fin_applied, fin_rate, v, th, h, w, ph, ph - th, qbar, v / sound,
+                       disturbance_moment_nm(t, p), omega_dot, b0,
+                       omega_dot - b0 * fin_applied), STATUS_OK
+
+
+# ---------------------------------------------------------------------------------------------
+# Trim
+
+
+@njit
+def trim_newton(p, altitude_m, speed_mps, flight_path_rad, alpha0_rad, fin0_rad,
+                tolerance, max_iterations):
+    """(α, δ, θ̇ residual, ω̇ residual, V̇, iterations, status): θ̇ = 0 and ω̇ = 0 of eq. (1)
+    with ω = 0 and no M_gz, by Newton's method on the analytic partials of the fits.
+
+    ``p`` must carry no disturbance and a fin limit wider than any trim (the Python layer
+    passes ±90°). Iterates until the Newton step is below 1e-15 (relative), at most
+    ``max_iterations`` times; for these fits (C_L linear in α, C_M affine in δ) that takes
+    two or three. The status is STATUS_NO_TRIM if a residual stays above ``tolerance``.
+    """
+    alpha = alpha0_rad
+    fin = fin0_rad
+    h = altitude_m
+    speed = speed_mps
+    theta = flight_path_rad
+    if not altitude_in_table(h):
+        return alpha, fin, math.nan, math.nan, math.nan, 0, STATUS_ALTITUDE_RANGE
+    q_s = p.half_area_m2 * density_kgpm3(h) * speed * speed
+    it = 0
+    while it < max_iterations:
+        it += 1
+        d = state_derivative(0.0, speed, theta, 0.0, theta + alpha, h, 0.0, fin, p)
+        if d[6] != 0:
+            return alpha, fin, math.nan, math.nan, math.nan, it, d[6]
+        dcl, dcm_da, _dcm_dw, dcm_dd = aero_partials(alpha, 0.0, speed, p.chord_m,
+                                                     p.fin_slope_per_rad)
+        j11 = q_s * dcl * p.inv_mass_per_kg / speed          # ∂θ̇/∂α (∂θ̇/∂δ = 0)
+        j21 = q_s * p.chord_m * dcm_da * p.inv_inertia_per_kgm2
+        j22 = q_s * p.chord_m * dcm_dd * p.inv_inertia_per_kgm2
+        d_alpha = -d[1] / j11
+        d_fin = -(d[2] + j21 * d_alpha) / j22
+        alpha += d_alpha
+        fin += d_fin
+        if (abs(d_alpha) <= 1e-15 * max(1.0, abs(alpha))
+                and abs(d_fin) <= 1e-15 * max(1.0, abs(fin))):
+            break
+    d = state_derivative(0.0, speed, theta, 0.0, theta + alpha, h, 0.0, fin, p)
+    if d[6] != 0:
+        return alpha, fin, math.nan, math.nan, math.nan, it, d[6]
+    status = STATUS_OK if abs(d[1]) <= tolerance and abs(d[2]) <= tolerance else STATUS_NO_TRIM
+    return alpha, fin, d[1], d[2], d[0], it, status

@@ -1,0 +1,503 @@
+"""The plant's compiled kernels (hsv_plant.kernels) against their plain-Python ``.py_func``.
+
+Verifies: every kernel of the module has cases here, and each compiled kernel returns exactly
+what its ``.py_func`` returns (NamedTuples field by field) on representative and edge inputs:
+fin saturation beyond ±limit, flat and spherical Earth, the disturbance moment, the actuator
+lag (with and without its rate limit) and the pure rate limit (ramp inside a sample, ramp over
+the whole sample, hold), measurement noise passed in, scheduled and live b0, altitudes outside
+the atmosphere table, non-finite inputs and V <= 0 (their status codes), the fit-box bits
+(inside, each bit, NaN) and the trim Newton kernel (converged, not converged, bad inputs). Also:
+trim() (the Newton kernel) equals scipy.optimize.root (hybr) on the same residuals for flat and
+spherical Earth, several mass/inertia scales and flight conditions, in a handful of iterations.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import root
+
+from hsv_msgs_py.kernels import B0_SCHEDULE, B0Table, as_float_array
+from hsv_plant import kernels as K
+from hsv_plant.dynamics import PlantConfig, compile_plant, state_derivative
+from hsv_plant.kernels import PlantState
+from hsv_plant.simulator import InitialCondition, initial_plant_state, live_b0_table
+from hsv_plant.trim import (TRIM_RESIDUAL_TOLERANCE, trim, trim_guess, trim_params)
+from hsv_plant.vehicle import FIT_BOX, WingedCone
+
+# No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
+# .py_func, so the two agree bit for bit (hsv_msgs_py.kernels docstring); the brief's bound is
+# 1e-12, exact equality holds and is what is asserted.
+KERNEL_TOL = 0.0
+# trim() vs scipy's hybr (xtol 1e-15) on the same residuals: both converge to the root to
+# ~1e-16 relative; the brief's bound.
+SCIPY_TRIM_TOL_RAD = 1e-10
+# Newton on these fits (C_L linear in α, C_M affine in δ) converges in two or three steps from
+# the lift-balance guess (one when that guess is already exact, flat Earth): "a handful".
+TRIM_MAX_NEWTON_STEPS = 5
+# scipy.optimize.root (hybr) statuses that may end a search at xtol 1e-15: 1 converged, 3 xtol
+# too small, 5 not making progress (the last two once the iterate sits on the root to rounding).
+SCIPY_ACCEPTED_STATUS = (1, 3, 5)
+
+T_S = 0.01
+VEHICLE = WingedCone()
+CHORD, C_E = VEHICLE.chord_m, VEHICLE.fin_moment_slope_per_rad
+LIMIT = math.radians(30.0)
+
+
+# -- compiled vs plain Python ----------------------------------------------------------------
+
+def _leaf_difference(a, b) -> float:
+    """|a − b| / max(1, |a|, |b|) for numbers (relative above 1, absolute below); NaN equals NaN
+    and equal infinities agree; anything else that differs is inf."""
+    a_bool, b_bool = isinstance(a, (bool, np.bool_)), isinstance(b, (bool, np.bool_))
+    if a_bool or b_bool:
+        return 0.0 if a_bool and b_bool and bool(a) == bool(b) else math.inf
+    a, b = float(a), float(b)
+    if a == b or (math.isnan(a) and math.isnan(b)):
+        return 0.0
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.inf
+    return abs(a - b) / max(1.0, abs(a), abs(b))
+
+
+def result_difference(compiled, plain) -> float:
+    """Largest leaf difference of two kernel results (tuples and NamedTuples field by field,
+    arrays element by element); inf on a different structure or NamedTuple class."""
+    if isinstance(compiled, tuple) or isinstance(plain, tuple):
+        if type(compiled) is not type(plain) and (hasattr(compiled, '_fields')
+                                                 or hasattr(plain, '_fields')):
+            return math.inf
+        if not (isinstance(compiled, tuple) and isinstance(plain, tuple)) \
+                or len(compiled) != len(plain):
+            return math.inf
+        return max((result_difference(a, b) for a, b in zip(compiled, plain)), default=0.0)
+    if isinstance(compiled, np.ndarray) or isinstance(plain, np.ndarray):
+        a, b = np.asarray(compiled), np.asarray(plain)
+        if a.shape != b.shape:
+            return math.inf
+        return max((_leaf_difference(x, y) for x, y in zip(a.ravel(), b.ravel())), default=0.0)
+    return _leaf_difference(compiled, plain)
+
+
+def _kernels(module) -> set[str]:
+    """Names of the compiled kernels defined in ``module`` (not the ones it imports)."""
+    return {name for name, obj in vars(module).items()
+            if hasattr(obj, 'py_func') and obj.py_func.__module__ == module.__name__}
+
+
+# -- inputs ------------------------------------------------------------------------------------
+
+def params(**config):
+    return compile_plant(PlantConfig(**config), T_S)
+
+
+P_FLAT = params()
+P_SPHERICAL = params(earth='spherical', mass_scale=1.2, inertia_scale=0.8)
+P_DISTURBED = params(disturbance_amplitude_nm=1.5e6, disturbance_frequency_radps=0.5,
+                     disturbance_phase_rad=0.3, inertia_scale=0.8)
+P_SUBSTEPS = params(substeps=4, earth='spherical')
+P_NARROW = params(fin_limit_deg=10.0)
+P_LAG = params(actuator_time_constant_s=0.05, substeps=2)
+P_LAG_RATE = params(actuator_time_constant_s=0.05, actuator_rate_limit_degps=10.0)
+P_RATE = params(actuator_rate_limit_degps=20.0)
+P_RATE_SUB = params(actuator_rate_limit_degps=20.0, substeps=4)
+RATE = math.radians(20.0)
+
+S0, _TP = initial_plant_state(PlantConfig(), InitialCondition())
+FIN0 = S0.fin_held_rad
+X = (4590.0, math.radians(1.5), 0.02, math.radians(5.0), 33_528.0)   # (V, θ, ω, φ, h)
+FIN = math.radians(-0.7)
+
+
+def state(x=X, fin_act=FIN0, fin_cmd=FIN0, fin_held=FIN0, fin_rate=0.0, k=3):
+    return PlantState(k, *x, fin_act, fin_cmd, fin_held, fin_rate)
+
+
+def _advance(p, s, fin, n):
+    for _ in range(n):
+        s, status = K.plant_step(p, s, fin)
+        assert status == K.STATUS_OK
+    return s
+
+
+S_LAG = _advance(P_LAG, S0, FIN0 + math.radians(2.0), 3)          # actuator mid-response
+S_RAMP = _advance(P_RATE, S0, FIN0 + math.radians(3.0), 4)         # ramping, rate at the limit
+B0_LIVE_TABLE = live_b0_table()
+B0_SCHEDULE_TABLE = B0Table(B0_SCHEDULE, as_float_array([0.0, 0.02, 0.05]),
+                            as_float_array([2.8, 2.6, 2.5]), 0.0)
+H_TOP = K.ATM_H_HI_M
+NAN, INF = math.nan, math.inf
+
+
+def status_is(expected):
+    def check(result):
+        assert result[-1] == expected, f'status {result[-1]} instead of {expected}'
+    return check
+
+
+def ok(result):
+    assert result[-1] == K.STATUS_OK, f'status {result[-1]}'
+
+
+def sd(t, x, fin_act, fin_in, p):
+    return (t, *x, fin_act, fin_in, p)
+
+
+CASES = {}
+
+
+def cases(name):
+    def register(fn):
+        CASES[name] = fn
+        return fn
+    return register
+
+
+@cases('aero_coefficients')
+def _():
+    return [(f'α {a}, δ {d}, ω {w}, V {v}', (a, d, w, v, CHORD, C_E), None)
+            for a, d, w, v in ((0.0315, -0.007, 0.0, 4590.288), (0.05, 0.0, 0.02, 4590.288),
+                               (-0.06, 0.5, -0.3, 3000.0), (0.2, -0.5, 1.0, 100.0),
+                               (0.0, 0.0, 0.0, 1e-3))]
+
+
+@cases('aero_partials')
+def _():
+    return [(f'α {a}, ω {w}, V {v}', (a, w, v, CHORD, C_E), None)
+            for a, w, v in ((0.0, 0.0, 4500.0), (0.06, 0.03, 4500.0), (-0.04, -0.05, 3800.0),
+                            (0.3, 2.0, 50.0))]
+
+
+@cases('moment_trim_fin_rad')
+def _():
+    return [(f'α {a}, ω {w}', (a, w, 4500.0, CHORD, C_E), None)
+            for a, w in ((0.03, 0.0), (0.08, 0.02), (-0.02, -0.01), (0.5, 1.0))]
+
+
+ALTITUDES = ([K.ATM_H_LO_M, H_TOP, 0.0, 33_528.0, 40_000.0, 1e-9]
+             + [float(h) for h in K._ATM_STARTS] + [float(h) + 1e-7 for h in K._ATM_STARTS[1:]]
+             + list(np.random.default_rng(3).uniform(K.ATM_H_LO_M, H_TOP, 200)))
+
+
+@cases('_atmosphere_cell')
+def _():
+    return [(f'h {h!r}', (float(h),), None) for h in ALTITUDES]
+
+
+@cases('altitude_in_table')
+def _():
+    return [(f'h {h!r}', (h,), None)
+            for h in (K.ATM_H_LO_M, H_TOP, 33_528.0, H_TOP + 1e-9, K.ATM_H_LO_M - 1.0, 2e5,
+                      NAN, INF, -INF)]
+
+
+@cases('density_kgpm3')
+def _():
+    return [(f'h {h!r}', (float(h),), None) for h in ALTITUDES]
+
+
+@cases('density_and_speed_of_sound')
+def _():
+    return [(f'h {h!r}', (float(h),), None) for h in ALTITUDES]
+
+
+@cases('saturate_fin')
+def _():
+    return [(f'δ {d!r}', (d, LIMIT), None)
+            for d in (0.0, 0.1, -0.1, LIMIT, -LIMIT, 1.0, -1.0, 1e300, INF, -INF, NAN)]
+
+
+@cases('disturbance_moment_nm')
+def _():
+    return [(f't {t}, {name}', (t, p), None) for t in (0.0, 2.0, 37.3, 149.99)
+            for name, p in (('none', P_FLAT), ('sine', P_DISTURBED))]
+
+
+@cases('gravity_mps2')
+def _():
+    return [(f'{name}, h {h}, V {v}', (p, h, v), None) for h, v in ((33_528.0, 4590.0),
+                                                                    (0.0, 7900.0), (-5000.0, 1.0))
+            for name, p in (('flat', P_FLAT), ('spherical', P_SPHERICAL))]
+
+
+@cases('state_derivative')
+def _():
+    lag_x = X
+    return [
+        ('flat', sd(2.0, X, 0.0, FIN, P_FLAT), ok),
+        ('spherical, mass and inertia scaled', sd(2.0, X, 0.0, FIN, P_SPHERICAL), ok),
+        ('disturbance moment', sd(2.0, X, 0.0, FIN, P_DISTURBED), ok),
+        ('fin above +limit', sd(2.0, X, 0.0, 1.0, P_FLAT), ok),
+        ('fin below -limit', sd(2.0, X, 0.0, -1.0, P_FLAT), ok),
+        ('fin beyond a 10 deg limit', sd(2.0, X, 0.0, -0.5, P_NARROW), ok),
+        ('lag: actuator tracking', sd(2.0, lag_x, 0.001, 0.01, P_LAG), ok),
+        ('lag: actuator output beyond the limit', sd(2.0, lag_x, 0.9, 0.0, P_LAG), ok),
+        ('lag: command beyond the limit', sd(2.0, lag_x, 0.0, -2.0, P_LAG), ok),
+        ('lag: rate limit up', sd(2.0, lag_x, 0.0, 0.05, P_LAG_RATE), ok),
+        ('lag: rate limit down', sd(2.0, lag_x, 0.0, -0.05, P_LAG_RATE), ok),
+        ('rate model (fin is the input)', sd(2.0, X, 0.3, 0.01, P_RATE), ok),
+        ('fin NaN', sd(2.0, X, 0.0, NAN, P_FLAT), status_is(K.STATUS_FIN_NOT_FINITE)),
+        ('fin inf', sd(2.0, X, 0.0, INF, P_FLAT), status_is(K.STATUS_FIN_NOT_FINITE)),
+        ('θ inf', sd(2.0, (X[0], INF, *X[2:]), 0.0, FIN, P_FLAT),
+         status_is(K.STATUS_STATE_NOT_FINITE)),
+        ('h NaN', sd(2.0, X[:4] + (NAN,), 0.0, FIN, P_FLAT),
+         status_is(K.STATUS_STATE_NOT_FINITE)),
+        ('state and fin NaN', sd(2.0, (NAN, *X[1:]), 0.0, NAN, P_FLAT),
+         status_is(K.STATUS_STATE_NOT_FINITE | K.STATUS_FIN_NOT_FINITE)),
+        ('lag: actuator output NaN', sd(2.0, X, NAN, 0.0, P_LAG),
+         status_is(K.STATUS_STATE_NOT_FINITE)),
+        ('V = 0', sd(2.0, (0.0, *X[1:]), 0.0, FIN, P_FLAT),
+         status_is(K.STATUS_SPEED_NOT_POSITIVE)),
+        ('V < 0 and fin NaN', sd(2.0, (-10.0, *X[1:]), 0.0, NAN, P_FLAT),
+         status_is(K.STATUS_SPEED_NOT_POSITIVE | K.STATUS_FIN_NOT_FINITE)),
+        ('h above the table', sd(2.0, X[:4] + (H_TOP + 1.0,), 0.0, FIN, P_FLAT),
+         status_is(K.STATUS_ALTITUDE_RANGE)),
+        ('h below the table', sd(2.0, X[:4] + (-6000.0,), 0.0, FIN, P_FLAT),
+         status_is(K.STATUS_ALTITUDE_RANGE)),
+    ]
+
+
+@cases('_rk4')
+def _():
+    v, th, w, ph, h = X
+    return [
+        ('ideal, held fin', (2.0, v, th, w, ph, h, 0.0, T_S, FIN, FIN, FIN, P_FLAT), ok),
+        ('ramping fin', (2.0, v, th, w, ph, h, 0.0, T_S, FIN, FIN + 1e-3, FIN + 2e-3, P_RATE),
+         ok),
+        ('spherical, disturbance', (1.0, v, th, w, ph, h, 0.0, T_S, 1.0, 1.0, 1.0,
+                                    P_DISTURBED), ok),
+        ('lag', (2.0, v, th, w, ph, h, 0.002, T_S, 0.01, 0.01, 0.01, P_LAG), ok),
+        ('fin NaN mid-step', (2.0, v, th, w, ph, h, 0.0, T_S, FIN, NAN, FIN, P_FLAT),
+         status_is(K.STATUS_FIN_NOT_FINITE)),
+        ('leaves the table inside the step', (2.0, v, 0.5, w, ph, H_TOP - 5.0, 0.0, T_S, FIN,
+                                              FIN, FIN, P_FLAT),
+         status_is(K.STATUS_ALTITUDE_RANGE)),
+    ]
+
+
+def _step_is(expected_status, unchanged_from=None):
+    def check(result):
+        new, status = result
+        assert status == expected_status, f'status {status} instead of {expected_status}'
+        if unchanged_from is not None:
+            assert result_difference(new, unchanged_from) == 0.0     # NaN fields too
+    return check
+
+
+@cases('plant_step')
+def _():
+    s = state()
+    s_top = state(x=(4590.0, 0.5, 0.0, 0.55, H_TOP - 5.0))
+    s_slow = state(x=(0.0, *X[1:]))
+    s_nan = state(x=(X[0], NAN, *X[2:]))
+    arrive = RATE * 0.004                   # the ramp arrives 4 ms into the sample
+    return [
+        ('ideal, trim fin', (P_FLAT, S0, FIN0), _step_is(K.STATUS_OK)),
+        ('ideal, command above +limit', (P_FLAT, S0, 1.0), _step_is(K.STATUS_OK)),
+        ('ideal, command below -limit', (P_FLAT, s, -1.0), _step_is(K.STATUS_OK)),
+        ('narrow limit', (P_NARROW, s, 0.5), _step_is(K.STATUS_OK)),
+        ('spherical, 4 substeps', (P_SUBSTEPS, s, FIN), _step_is(K.STATUS_OK)),
+        ('spherical, scaled', (P_SPHERICAL, s, FIN), _step_is(K.STATUS_OK)),
+        ('disturbance moment', (P_DISTURBED, s, FIN), _step_is(K.STATUS_OK)),
+        ('lag, 2 substeps', (P_LAG, S0, FIN0 + 0.01), _step_is(K.STATUS_OK)),
+        ('lag, mid-response', (P_LAG, S_LAG, FIN0 - 0.02), _step_is(K.STATUS_OK)),
+        ('lag with rate limit', (P_LAG_RATE, S0, FIN0 + math.radians(5.0)),
+         _step_is(K.STATUS_OK)),
+        ('lag, command beyond the limit', (P_LAG, S0, 2.0), _step_is(K.STATUS_OK)),
+        ('rate: arrives inside the sample (ramp + hold)', (P_RATE, S0, FIN0 + arrive),
+         _step_is(K.STATUS_OK)),
+        ('rate: arrives inside, 4 substeps', (P_RATE_SUB, S0, FIN0 - arrive),
+         _step_is(K.STATUS_OK)),
+        ('rate: ramps over the whole sample', (P_RATE, S0, FIN0 + math.radians(3.0)),
+         _step_is(K.STATUS_OK)),
+        ('rate: still ramping', (P_RATE, S_RAMP, FIN0 + math.radians(3.0)),
+         _step_is(K.STATUS_OK)),
+        ('rate: reverses', (P_RATE, S_RAMP, FIN0 - math.radians(3.0)), _step_is(K.STATUS_OK)),
+        ('rate: arrives exactly at the end', (P_RATE, S0, FIN0 + RATE * T_S),
+         _step_is(K.STATUS_OK)),
+        ('rate: no change (hold only)', (P_RATE, S0, FIN0), _step_is(K.STATUS_OK)),
+        ('rate: command beyond the limit', (P_RATE, S0, -3.0), _step_is(K.STATUS_OK)),
+        ('fin NaN', (P_FLAT, s, NAN), _step_is(K.STATUS_FIN_NOT_FINITE, s)),
+        ('fin -inf', (P_RATE, s, -INF), _step_is(K.STATUS_FIN_NOT_FINITE, s)),
+        ('leaves the table', (P_FLAT, s_top, FIN), _step_is(K.STATUS_ALTITUDE_RANGE, s_top)),
+        ('rate: leaves the table', (P_RATE, s_top, FIN + 0.01),
+         _step_is(K.STATUS_ALTITUDE_RANGE, s_top)),
+        ('V = 0', (P_FLAT, s_slow, FIN), _step_is(K.STATUS_SPEED_NOT_POSITIVE, s_slow)),
+        ('state NaN', (P_LAG, s_nan, FIN), _step_is(K.STATUS_STATE_NOT_FINITE, s_nan)),
+    ]
+
+
+def _sample_is(expected_status, nan_outputs=False):
+    def check(result):
+        out, status = result
+        assert status == expected_status, f'status {status} instead of {expected_status}'
+        assert math.isnan(out.lumped_disturbance_radps2) == nan_outputs
+    return check
+
+
+@cases('plant_sample')
+def _():
+    s = state()
+    return [
+        ('trimmed, live b0', (P_FLAT, B0_LIVE_TABLE, S0, 0.0, 0.0), _sample_is(K.STATUS_OK)),
+        ('noise passed in', (P_FLAT, B0_LIVE_TABLE, s, 1.3e-3, -2.1e-3),
+         _sample_is(K.STATUS_OK)),
+        ('scheduled b0, inside the table', (P_FLAT, B0_SCHEDULE_TABLE, s, 0.0, 0.0),
+         _sample_is(K.STATUS_OK)),
+        ('scheduled b0, after the table', (P_FLAT, B0_SCHEDULE_TABLE, state(k=900), 0.0, 0.0),
+         _sample_is(K.STATUS_OK)),
+        ('disturbance, spherical', (P_DISTURBED, B0_LIVE_TABLE, s, 0.0, 0.0),
+         _sample_is(K.STATUS_OK)),
+        ('lag actuator', (P_LAG, B0_LIVE_TABLE, S_LAG, 1e-4, 1e-4), _sample_is(K.STATUS_OK)),
+        ('lag actuator beyond the limit', (P_LAG, B0_LIVE_TABLE, state(fin_act=0.9), 0.0,
+                                           0.0), _sample_is(K.STATUS_OK)),
+        ('rate actuator, ramping', (P_RATE, B0_SCHEDULE_TABLE, S_RAMP, 0.0, 0.0),
+         _sample_is(K.STATUS_OK)),
+        ('state NaN', (P_FLAT, B0_LIVE_TABLE, state(x=(X[0], NAN, *X[2:])), 0.0, 0.0),
+         _sample_is(K.STATUS_STATE_NOT_FINITE, True)),
+        ('V < 0', (P_RATE, B0_LIVE_TABLE, state(x=(-1.0, *X[1:])), 0.0, 0.0),
+         _sample_is(K.STATUS_SPEED_NOT_POSITIVE, True)),
+        ('h above the table', (P_LAG, B0_LIVE_TABLE, state(x=X[:4] + (9e4,)), 0.0, 0.0),
+         _sample_is(K.STATUS_ALTITUDE_RANGE, True)),
+    ]
+
+
+@cases('validity_mask')
+def _():
+    a_in, m_in, h_in = math.radians(3.0), 15.0, 33_528.0
+    a_out, m_out, h_out = math.radians(9.0), 11.0, 43_000.0
+    cases_ = [('inside', (a_in, m_in, h_in), 0),
+              ('on the corner', (FIT_BOX[1], FIT_BOX[2], FIT_BOX[5]), 0),
+              ('alpha', (a_out, m_in, h_in), K.BOX_ALPHA),
+              ('alpha below', (math.radians(-4.0), m_in, h_in), K.BOX_ALPHA),
+              ('Mach', (a_in, m_out, h_in), K.BOX_MACH),
+              ('altitude', (a_in, m_in, h_out), K.BOX_ALTITUDE),
+              ('all three', (a_out, 18.0, 20_000.0), K.BOX_ALPHA | K.BOX_MACH | K.BOX_ALTITUDE),
+              ('alpha NaN', (NAN, m_in, h_in), K.BOX_ALPHA),
+              ('Mach NaN', (a_in, NAN, h_in), K.BOX_MACH),
+              ('altitude NaN', (a_in, m_in, NAN), K.BOX_ALTITUDE),
+              ('all NaN', (NAN, NAN, NAN), K.BOX_ALPHA | K.BOX_MACH | K.BOX_ALTITUDE)]
+
+    def expect(mask):
+        def check(result):
+            assert result == mask
+        return check
+    return [(label, (*args, FIT_BOX), expect(mask)) for label, args, mask in cases_]
+
+
+def _trim_is(expected_status, max_steps=None):
+    def check(result):
+        assert result[-1] == expected_status, f'status {result[-1]} instead of {expected_status}'
+        if max_steps is not None:
+            assert result[5] <= max_steps
+    return check
+
+
+@cases('trim_newton')
+def _():
+    flat, sph, heavy = trim_params(), trim_params('spherical'), trim_params('flat', 1.2, 0.8)
+    g_flat = trim_guess(flat, 33_528.0, 4590.0, 0.0)
+    g_sph = trim_guess(sph, 33_528.0, 4590.0, 0.0)
+    g_heavy = trim_guess(heavy, 36_000.0, 4400.0, math.radians(-1.0))
+    tol = TRIM_RESIDUAL_TOLERANCE
+    return [
+        ('flat, lift-balance guess', (flat, 33_528.0, 4590.0, 0.0, *g_flat, tol, 50),
+         _trim_is(K.STATUS_OK, TRIM_MAX_NEWTON_STEPS)),
+        ('spherical', (sph, 33_528.0, 4590.0, 0.0, *g_sph, tol, 50),
+         _trim_is(K.STATUS_OK, TRIM_MAX_NEWTON_STEPS)),
+        ('heavy, descending', (heavy, 36_000.0, 4400.0, math.radians(-1.0), *g_heavy, tol, 50),
+         _trim_is(K.STATUS_OK, TRIM_MAX_NEWTON_STEPS)),
+        ('zero guess', (sph, 33_528.0, 4590.0, 0.0, 0.0, 0.0, tol, 50),
+         _trim_is(K.STATUS_OK, TRIM_MAX_NEWTON_STEPS)),
+        ('zero guess, one step only', (flat, 33_528.0, 4590.0, 0.0, 0.0, 0.0, tol, 1),
+         _trim_is(K.STATUS_NO_TRIM)),
+        ('altitude above the table', (flat, 9e4, 4590.0, 0.0, *g_flat, tol, 50),
+         _trim_is(K.STATUS_ALTITUDE_RANGE)),
+        ('altitude NaN', (flat, NAN, 4590.0, 0.0, *g_flat, tol, 50),
+         _trim_is(K.STATUS_ALTITUDE_RANGE)),
+        ('V < 0', (flat, 33_528.0, -4590.0, 0.0, *g_flat, tol, 50),
+         _trim_is(K.STATUS_SPEED_NOT_POSITIVE)),
+        ('V NaN', (flat, 33_528.0, NAN, 0.0, *g_flat, tol, 50),
+         _trim_is(K.STATUS_STATE_NOT_FINITE)),
+    ]
+
+
+def test_every_kernel_has_cases():
+    assert _kernels(K) == set(CASES)
+
+
+@pytest.mark.parametrize('name', sorted(CASES))
+def test_compiled_kernel_equals_py_func(name):
+    kernel = getattr(K, name)
+    worst = 0.0
+    inputs = CASES[name]()
+    for label, args, check in inputs:
+        compiled = kernel(*args)
+        d = result_difference(compiled, kernel.py_func(*args))
+        assert d <= KERNEL_TOL, f'{name}, {label}: compiled and py_func differ by {d!r}'
+        if check is not None:
+            check(compiled)
+        worst = max(worst, d)
+    print(f'\n{name}: largest compiled vs py_func difference {worst!r} ({len(inputs)} inputs)')
+
+
+def test_rate_limited_step_integrates_both_pieces():
+    """The case inputs above do exercise both pieces: a ramp that arrives inside the sample
+    ends on the command at rate 0, one that does not ends on the ramp at the limited rate."""
+    arrive = RATE * 0.004
+    inside, _ = K.plant_step(P_RATE, S0, FIN0 + arrive)
+    assert inside.fin_actuator_rad == FIN0 + arrive and inside.fin_rate_radps == 0.0
+    over, _ = K.plant_step(P_RATE, S0, FIN0 + math.radians(3.0))
+    assert over.fin_actuator_rad == pytest.approx(FIN0 + RATE * T_S, abs=1e-18)
+    assert over.fin_rate_radps == RATE
+    hold, _ = K.plant_step(P_RATE, S0, FIN0)
+    ideal, _ = K.plant_step(P_FLAT, S0, FIN0)
+    assert hold[:6] == ideal[:6]                   # no ramp: the ideal RK4 step
+
+
+def test_kernel_statuses_are_distinct_bits():
+    bits = [K.STATUS_STATE_NOT_FINITE, K.STATUS_FIN_NOT_FINITE, K.STATUS_SPEED_NOT_POSITIVE,
+            K.STATUS_ALTITUDE_RANGE, K.STATUS_NO_TRIM]
+    assert K.STATUS_OK == 0 and all(b & (b - 1) == 0 for b in bits)
+    assert len(set(bits)) == len(bits)
+    assert len({K.BOX_ALPHA, K.BOX_MACH, K.BOX_ALTITUDE}) == 3
+
+
+# -- trim against scipy ------------------------------------------------------------------------
+
+TRIM_CONDITIONS = [(33_528.0, 4590.0, 0.0), (36_000.0, 4400.0, -1.0), (30_000.0, 4200.0, 1.5),
+                   (40_000.0, 4800.0, 0.5)]
+SCALES = [(1.0, 1.0), (0.8, 1.2), (1.2, 0.8), (0.9, 1.1), (1.1, 0.9)]
+
+
+@pytest.mark.parametrize('earth', ['flat', 'spherical'])
+@pytest.mark.parametrize('mass_scale, inertia_scale', SCALES)
+@pytest.mark.parametrize('altitude_m, speed_mps, flight_path_deg', TRIM_CONDITIONS)
+def test_trim_equals_scipy_root(earth, mass_scale, inertia_scale, altitude_m, speed_mps,
+                                flight_path_deg):
+    theta = math.radians(flight_path_deg)
+    tp = trim(altitude_m, speed_mps, theta, earth=earth, mass_scale=mass_scale,
+              inertia_scale=inertia_scale)
+    p = trim_params(earth, mass_scale, inertia_scale)
+    guess = trim_guess(p, altitude_m, speed_mps, theta)
+
+    def residual(x):
+        alpha, fin = x
+        d = state_derivative(0.0, (speed_mps, theta, 0.0, theta + alpha, altitude_m), fin, p)
+        return [d[1], d[2]]
+
+    ref = root(residual, guess, method='hybr', options={'xtol': 1e-15})
+    # At xtol 1e-15 hybr often ends with "no further improvement possible" (status 3) or "not
+    # making good progress" (status 5) once it sits on the root to rounding: judge it by its
+    # residuals, not by that flag.
+    assert ref.status in SCIPY_ACCEPTED_STATUS, ref.message
+    assert max(abs(v) for v in residual(ref.x)) < TRIM_RESIDUAL_TOLERANCE
+    assert abs(tp.alpha_rad - ref.x[0]) <= SCIPY_TRIM_TOL_RAD
+    assert abs(tp.fin_rad - ref.x[1]) <= SCIPY_TRIM_TOL_RAD
+    *_, iterations, status = K.trim_newton(p, altitude_m, speed_mps, theta, *guess,
+                                           TRIM_RESIDUAL_TOLERANCE, 50)
+    assert status == K.STATUS_OK and 1 <= iterations <= TRIM_MAX_NEWTON_STEPS
+    assert abs(tp.theta_dot_residual_radps) < TRIM_RESIDUAL_TOLERANCE
+    assert abs(tp.omega_dot_residual_radps2) < TRIM_RESIDUAL_TOLERANCE
