@@ -10,16 +10,13 @@
 #   FASTDDS_DEFAULT_PROFILES_FILE             (same; Fast DDS 3.x name)
 #                                             $HSV_FASTDDS_PROFILE overrides the path
 #   RCUTILS_COLORIZED_OUTPUT=0, PYTHONUNBUFFERED=1
-#   ROS_DOMAIN_ID                             kept if already set, else reserved (below)
+#   ROS_DOMAIN_ID                             kept as it is (see below)
 # and unsets ROS_STATIC_PEERS, ROS_DISCOVERY_SERVER, ROS_LOCALHOST_ONLY and
 # FASTDDS_BUILTIN_TRANSPORTS, which could widen discovery or bypass the profile.
 #
-# Domain id: if ROS_DOMAIN_ID is unset, the first free id in 1..100, starting at
-# ($$ % 100) + 1, is reserved with the same lock files as
-# hsv_msgs_py.rosenv.allocate_domain_id(): an exclusive flock on
-# /tmp/hsv_domain_locks/<id>.lock held by a descriptor of this shell. Children
-# started from the shell inherit the descriptor, so the id stays reserved while
-# any of them runs. Without flock(1) the id is just ($$ % 100) + 1.
+# ROS_DOMAIN_ID is left as it is: every tool takes --domain-id, else $ROS_DOMAIN_ID, else its
+# own rule (hsv-run reserves a free id for its graph, hsv-replay joins ROS's default domain 0);
+# hsv_msgs_py.rosenv.choose_domain is that rule.
 
 if [[ "${BASH_SOURCE[0]}" == "$0" ]]; then
     echo "ros_env.sh must be sourced, not executed: source ${BASH_SOURCE[0]}" >&2
@@ -40,25 +37,4 @@ export RCUTILS_COLORIZED_OUTPUT=0
 export PYTHONUNBUFFERED=1
 unset ROS_STATIC_PEERS ROS_DISCOVERY_SERVER ROS_LOCALHOST_ONLY FASTDDS_BUILTIN_TRANSPORTS
 
-if [[ -z "${ROS_DOMAIN_ID:-}" ]]; then
-    _hsv_first=$(( $$ % 100 + 1 ))
-    if command -v flock >/dev/null && mkdir -p /tmp/hsv_domain_locks; then
-        for _hsv_offset in $(seq 0 99); do
-            _hsv_id=$(( (_hsv_first - 1 + _hsv_offset) % 100 + 1 ))
-            exec {_hsv_fd}>>"/tmp/hsv_domain_locks/${_hsv_id}.lock"
-            if flock --exclusive --nonblock "${_hsv_fd}"; then
-                export ROS_DOMAIN_ID="${_hsv_id}"
-                HSV_DOMAIN_LOCK_FD="${_hsv_fd}"  # close it to release the id early
-                break
-            fi
-            exec {_hsv_fd}>&-
-        done
-        if [[ -z "${ROS_DOMAIN_ID:-}" ]]; then
-            echo "ros_env.sh: all domain ids 1..100 are reserved in /tmp/hsv_domain_locks" >&2
-        fi
-    else
-        export ROS_DOMAIN_ID="${_hsv_first}"
-    fi
-fi
-
-unset _hsv_repo_root _hsv_profile _hsv_first _hsv_offset _hsv_id _hsv_fd
+unset _hsv_repo_root _hsv_profile

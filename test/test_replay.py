@@ -3,6 +3,9 @@
 The use that must work: replay a run with its ESO output excluded while a live ESO node
 re-estimates from the recorded measurements and the recorder node records a new bag; the
 re-estimated ``hsv/eso/estimate`` equals the recorded one exactly (same code, same inputs).
+Beside it, what ``ros2 bag play`` users reach for: rate, loop count, topic selection, remaps
+(parsed here, no rcl deprecation warning), start offset and playback window, pause, resume
+and step by service, the recorded QoS offered again (or overridden), one domain rule.
 """
 from __future__ import annotations
 
@@ -15,12 +18,14 @@ from harness import Launcher
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import flatten
 
-from hsv_bringup.bag import RUN_KEY, SCENARIO_KEY, BagError, custom_data_of, iter_messages
+from hsv_bag.replay import EXIT_ERROR, EXIT_WAIT_TIMEOUT, eso_params_file, main
+from hsv_bag.replay_plan import ReplayOptions, plan, select_topics, wall_offset_s
+from hsv_bag.rosbag2 import BagError, open_bag
+from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY
 from hsv_bringup.offline import simulate
-from hsv_bringup.recorder import RecorderConfig
-from hsv_bringup.replay import (EXIT_ERROR, EXIT_WAIT_TIMEOUT, ReplayOptions, eso_params_file,
-                                main, plan, select_topics, wall_offset_s)
+from hsv_bringup.recording import RecorderConfig
 from hsv_bringup.scenario import load_scenario, node_configs
+from hsv_msgs_py.codecs import decode_joint_state
 
 DURATION_S = 2.0          # short runs: 201 samples at 100 Hz
 SAMPLES = 201
@@ -52,10 +57,14 @@ def bag(tmp_path_factory):
 def _decoded(bag_path, topic):
     """[(stamp ns, names, position, velocity)] of a JointState topic in a bag."""
     out = []
-    for _t, _bag_ns, m in iter_messages(bag_path, (topic,)):
-        out.append((T.msg_stamp_ns(m), list(m.name), [float(v) for v in m.position],
-                    [float(v) for v in m.velocity]))
+    for _t, _bag_ns, raw in open_bag(bag_path).iter_raw([f'/{topic.lstrip("/")}']):
+        t_ns, names, pos, vel, _eff = decode_joint_state(raw)
+        out.append((t_ns, list(names), list(pos), list(vel)))
     return out
+
+
+def _stamp(m):
+    return m.header.stamp.sec * T.NS_PER_S + m.header.stamp.nanosec
 
 
 def _decode_rclpy(raw_msgs):
@@ -65,7 +74,7 @@ def _decode_rclpy(raw_msgs):
     out = []
     for raw in raw_msgs:
         m = deserialize_message(raw, JointState)
-        out.append((T.msg_stamp_ns(m), list(m.name), [float(v) for v in m.position],
+        out.append((_stamp(m), list(m.name), [float(v) for v in m.position],
                     [float(v) for v in m.velocity]))
     return out
 
@@ -139,7 +148,10 @@ def test_bag_and_option_errors_exit_2_before_ros(bag, tmp_path, capsys):
              ([str(bag), '--remap', 'hsv/measured'], 'OLD:=NEW'),
              ([str(bag), '--start-offset', '5'], 'past the last selected message'),
              ([str(bag), '--wait-for', 'hsv/eso/estimate:=1', '--exclude', 'hsv/eso/estimate'],
-              'not a published topic')]
+              'not a published topic'),
+             ([str(bag), '--loop', '-2'], 'number of passes'),
+             ([str(bag), '--playback-until', '0.5', '--start-offset', '1'], 'is before the start'),
+             ([str(bag), '--domain-id', '500'], 'allowed 0..101')]
     for argv, needle in cases:
         assert main(argv) == EXIT_ERROR, argv
         err = capsys.readouterr().err.strip().splitlines()
@@ -158,14 +170,15 @@ def _wait_exit(process, timeout_s=START_TIMEOUT_S):
 
 
 def _replay(ros_launch, name, bag_path, *args):
-    return ros_launch.start_module(name, 'hsv_bringup.replay', str(bag_path), *args)
+    return ros_launch.start_module(name, 'hsv_bag.replay', str(bag_path), *args)
 
 
 def _write_recorder_params(path, bag_out, src_bag):
-    custom = custom_data_of(src_bag)
+    custom = open_bag(src_bag).custom_data
     cfg = RecorderConfig(bag_path=str(bag_out), sample_rate_hz=100.0, duration_s=DURATION_S,
                          expect_internals=True, watchdog_s=10.0,
-                         scenario_yaml=custom[SCENARIO_KEY], run_yaml=custom[RUN_KEY])
+                         scenario_yaml=custom[SCENARIO_KEY], run_yaml=custom[RUN_KEY],
+                         params_yaml=custom[PARAMS_KEY])
     path.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
         'use_sim_time': True, **flatten(cfg)}}}))
     return path
@@ -206,7 +219,7 @@ def test_live_eso_reestimates_the_recorded_estimate(ros_launch: Launcher, tmp_pa
     ros_launch.wait_for_output(replay, r'^replay: started', START_TIMEOUT_S)
     ready.wait_for(lambda m: m.data == 'eso', START_TIMEOUT_S)    # the replay saw it first
     ros_launch.wait_for_output(replay, r'^replay: finished', RUN_TIMEOUT_S)
-    ros_launch.wait_for_output(recorder, r'^run complete', RUN_TIMEOUT_S)
+    recorder.wait_for_status('complete', RUN_TIMEOUT_S)
     live.wait_for(lambda raw: T.stamp_of(raw) == round(DURATION_S * T.NS_PER_S), RUN_TIMEOUT_S)
     _wait_exit(recorder, RUN_TIMEOUT_S)
     _wait_exit(replay, RUN_TIMEOUT_S)
@@ -224,8 +237,7 @@ def test_live_eso_reestimates_the_recorded_estimate(ros_launch: Launcher, tmp_pa
         assert _decoded(new_bag, topic) == _decoded(src, topic), topic
     # /clock came from the replay: one tick per sample stamp, none lost (contract QoS of
     # /clock is RELIABLE KEEP_ALL, like the loop topics).
-    clock = [m.clock.sec * T.NS_PER_S + m.clock.nanosec
-             for _t, _n, m in iter_messages(new_bag, (T.CLOCK.name,))]
+    clock = [T.stamp_of(raw) for _t, _n, raw in open_bag(new_bag).iter_raw([T.CLOCK.name])]
     assert clock == [t for t, *_ in recorded]
 
 
@@ -250,6 +262,7 @@ def test_topics_remap_offset_clock_and_real_time_pacing(ros_launch: Launcher, ba
     assert _wait_exit(replay) == 0, replay.tail()
     ros_launch.shutdown()
     ros_launch.assert_exit_codes({'replay': 0})
+    assert 'deprecated' not in replay.output()       # the remap never reached rcl's parser
 
     played_s = DURATION_S - OFFSET_S
     assert played_s - PACING_EARLY_S <= wall <= played_s + PACING_SLACK_S, wall
@@ -270,7 +283,7 @@ def test_loop_without_clock_runs_until_sigint_then_exits_0(ros_launch: Launcher,
     clock = ros_launch.ros.subscribe(T.CLOCK.name, Clock, _loop_qos())
     replay = _replay(ros_launch, 'replay', bag, '--topics', 'hsv/measured', '--rate', '0',
                      '--loop', '--no-clock', '--wait-for-subscribers', '1', '--wait-timeout',
-                     str(START_TIMEOUT_S))
+                     str(START_TIMEOUT_S), '--domain-id', str(ros_launch.domain_id))
     # the second pass starts again at t = 0 (after the first pass's 201 samples)
     meas.wait_for(lambda raw: T.stamp_of(raw) == 0, RUN_TIMEOUT_S, start_index=1)
     codes = ros_launch.shutdown()
@@ -285,10 +298,55 @@ def test_loop_without_clock_runs_until_sigint_then_exits_0(ros_launch: Launcher,
 @pytest.mark.ros
 def test_wait_for_subscribers_times_out_with_exit_4(ros_launch: Launcher, bag):
     replay = _replay(ros_launch, 'replay', bag, '--wait-for-subscribers', '1',
-                     '--wait-timeout', '0.5')
+                     '--wait-timeout', '0.5', '--domain-id', str(ros_launch.domain_id))
     ros_launch.wait_for_output(replay, r'hsv-replay: error: no subscribers after 0.5 s',
                                START_TIMEOUT_S, stream='stderr')
     assert _wait_exit(replay) == EXIT_WAIT_TIMEOUT
     ros_launch.shutdown()
     ros_launch.assert_exit_codes({'replay': EXIT_WAIT_TIMEOUT})
     assert 'hsv/measured has 0/1 subscribers' in replay.output('stderr')
+
+
+@pytest.mark.ros
+def test_loop_count_window_pause_step_and_recorded_qos(ros_launch: Launcher, bag, tmp_path):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+
+    probe = ros_launch.ros
+    # A TRANSIENT_LOCAL reader matches only a TRANSIENT_LOCAL writer: the override must reach
+    # the publisher (the recorded QoS is volatile).
+    latched = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    meas = probe.subscribe(T.MEASURED.name, JointState, latched, raw=True)
+    overrides = tmp_path / 'qos.yaml'
+    overrides.write_text('hsv/measured: {durability: transient_local, history: keep_all}\n')
+    replay = _replay(ros_launch, 'replay', bag, '--topics', 'hsv/measured', '--rate', '0',
+                     '--loop', '2', '--playback-until', '0.5', '--start-paused',
+                     '--qos-profile-overrides-path', str(overrides), '--wait-for',
+                     'hsv/measured:=1', '--wait-timeout', str(START_TIMEOUT_S), '--domain-id',
+                     str(ros_launch.domain_id))
+    ros_launch.wait_for_output(replay, r'^replay: started \(paused\)', START_TIMEOUT_S)
+    call = probe.call(lambda: probe.node.create_client(Trigger, '/replay/play_next'))
+    assert call.wait_for_service(timeout_sec=START_TIMEOUT_S)
+    for _ in range(3):                                  # three steps: three samples
+        probe.call(lambda: call.call_async(Trigger.Request()))
+    meas.wait_for(lambda raw: T.stamp_of(raw) == 20_000_000, RUN_TIMEOUT_S)
+    time.sleep(0.3)
+    assert len(meas.messages) == 3                       # paused again after each step
+    resume = probe.call(lambda: probe.node.create_client(Trigger, '/replay/resume'))
+    assert resume.wait_for_service(timeout_sec=START_TIMEOUT_S)
+    probe.call(lambda: resume.call_async(Trigger.Request()))
+    ros_launch.wait_for_output(replay, r'^replay: finished$', RUN_TIMEOUT_S)
+    assert _wait_exit(replay) == 0
+    ros_launch.shutdown()
+    stamps = [T.stamp_of(raw) for raw in meas.messages]
+    one_pass = list(range(0, 500_000_001, 10_000_000))   # 0 .. 0.5 s: --playback-until
+    assert stamps == one_pass + one_pass                 # --loop 2: two passes
+
+
+def test_recorded_qos_is_in_the_metadata_and_offered_again(bag):
+    from hsv_bag.replay_plan import load_bag
+    loaded = load_bag(bag, ReplayOptions())
+    assert loaded.qos['/hsv/measured'] == T.qos_rosbag2(T.QOS_LOOP)
+    assert loaded.qos['/clock']['reliability'] == 'reliable'

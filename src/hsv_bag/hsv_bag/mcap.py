@@ -158,7 +158,9 @@ class McapWriter:
         self._compress = (lambda b: _zstd().compress(b, ZSTD_LEVEL)) if compression else None
         self.schemas = list(schemas)
         self.channels = list(channels)
-        self._file: BinaryIO = open(self.path, 'xb')
+        # Unbuffered: every write reaches the kernel at once, so after a failed write (a full
+        # disk) nothing is left in a buffer to land later, and the file can be cut back.
+        self._file: BinaryIO = open(self.path, 'xb', buffering=0)
         self._crc = 0
         self._chunk_indexes: list[ChunkIndex] = []
         self._metadata_indexes: list[tuple[int, int, str]] = []
@@ -176,11 +178,13 @@ class McapWriter:
         self.good_size = self._offset = len(head)   # bytes that form a complete file prefix
 
     def _write(self, data: bytes) -> None:
-        self._file.write(data)
+        view = memoryview(data)
+        while view:
+            n = self._file.write(view)
+            view = view[n:]
         self._crc = zlib.crc32(data, self._crc)
 
     def flush(self) -> None:
-        self._file.flush()
         os.fsync(self._file.fileno())
 
     @property
@@ -223,8 +227,7 @@ class McapWriter:
         parts = [chunk, data]
         offsets: dict[int, int] = {}
         pos = chunk_start + len(chunk) + len(data)
-        counts = self._stats.per_channel
-        n = 0
+        per_channel: dict[int, int] = {}
         for cid in sorted(index):
             entries = index[cid]
             if len(entries) == 0:
@@ -238,11 +241,13 @@ class McapWriter:
             offsets[cid] = pos
             pos += len(rec)
             parts.append(rec)
-            counts[cid] += len(entries)
-            n += len(entries)
+            per_channel[cid] = len(entries)
         blob = b''.join(parts)
-        self._write(blob)
+        self._write(blob)                 # only what was written counts from here on
         self._offset += len(blob)
+        for cid, count in per_channel.items():
+            self._stats.per_channel[cid] += count
+        n = sum(per_channel.values())
         self._chunk_indexes.append(ChunkIndex(
             start_ns, end_ns, chunk_start, len(chunk) + len(data), offsets,
             self._offset - chunk_start - len(chunk) - len(data), self.compression, len(data),
@@ -266,10 +271,10 @@ class McapWriter:
         chunk and write the summary for what is there."""
         if self.closed:
             return
-        self._file = open(self.path, 'r+b')        # the old handle may hold unwritten bytes
         self._file.truncate(self.good_size)
-        self._file.seek(0)
-        self._crc = zlib.crc32(self._file.read(self.good_size))
+        self._file.seek(self.good_size)
+        with open(self.path, 'rb') as f:
+            self._crc = zlib.crc32(f.read(self.good_size))
         self._offset = self.good_size
         self._finish()
 
@@ -305,8 +310,7 @@ class McapWriter:
         tail = bytes(summary + offsets)
         footer_fields = struct.pack('<QQ', summary_start, summary_offset_start)
         crc = zlib.crc32(tail + _REC.pack(OP_FOOTER, 20) + footer_fields)
-        f.write(tail + record(OP_FOOTER, footer_fields + _U32.pack(crc)) + MAGIC)
-        f.flush()
+        self._write(tail + record(OP_FOOTER, footer_fields + _U32.pack(crc)) + MAGIC)
         os.fsync(f.fileno())
         f.close()
         self.closed = True
@@ -558,8 +562,9 @@ class McapReader:
                 except McapError as exc:
                     raise McapError(f'{exc}' + (f'; {self.hint}' if self.hint else '')) from None
 
-    def verify(self) -> None:
-        """Check the data section's CRC (DataEnd) and every chunk's CRC."""
+    def verify_data(self) -> bytes:
+        """Check the data section's CRC (DataEnd): every byte before the summary, message
+        indexes included (about 5 GB/s); returns the file's bytes."""
         with open(self.path, 'rb') as f:
             data = f.read()
         summary_start = struct.unpack_from('<Q', data, self.size - 8 - 20)[0]
@@ -570,9 +575,17 @@ class McapReader:
         if crc != 0 and zlib.crc32(data[:end]) != crc:
             raise McapError(self._msg('data section CRC mismatch (bytes were changed after they '
                                       'were written)'))
+        return data
+
+    def verify(self) -> None:
+        """Check the data section's CRC and every chunk's CRC."""
+        data = self.verify_data()
         for ci in self.contents.chunks:
             body = data[ci.chunk_start_offset + 9:ci.chunk_start_offset + ci.chunk_length]
-            parse_chunk(body, f'{self.path}: chunk at byte {ci.chunk_start_offset}')
+            try:
+                parse_chunk(body, f'{self.path}: chunk at byte {ci.chunk_start_offset}')
+            except McapError as exc:
+                raise McapError(self._msg(str(exc)[len(str(self.path)) + 2:])) from None
 
 
 # ---------------------------------------------------------------------------------------------

@@ -317,6 +317,7 @@ def open_bag(path: Path | str) -> Bag:
     info = read_metadata(bag)
     try:
         reader = McapReader(mcap_file(bag, info), hint=hint)
+        reader.verify_data()      # every byte before the summary; chunks are checked as read
     except McapError as exc:
         raise BagError(str(exc)) from None
     except OSError as exc:

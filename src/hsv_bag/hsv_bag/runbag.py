@@ -6,8 +6,8 @@ simulated time of its sample, and written in log-time order: a sample's messages
 the contract's topic order (:data:`hsv_msgs_py.topics.RECORDED`), whichever process wrote them.
 A chunk holds one second of simulated time (:data:`CHUNK_PERIOD_NS`), so a killed recorder
 loses at most that. The offline runner and the recorder therefore write the same bytes for
-the same run. ``custom_data`` holds the fully resolved scenario (:data:`SCENARIO_KEY`, YAML) and
-the run description (:data:`RUN_KEY`).
+the same run. ``custom_data`` holds the fully resolved scenario (:data:`SCENARIO_KEY`, YAML),
+the run description (:data:`RUN_KEY`) and every node's ROS parameters (:data:`PARAMS_KEY`).
 """
 from __future__ import annotations
 
@@ -25,10 +25,12 @@ from hsv_bag.rosbag2 import BagError, BagTopic, BagWriter, open_bag
 
 SCENARIO_KEY = 'hsv.scenario'      # custom_data: scenario YAML
 RUN_KEY = 'hsv.run'                # custom_data: run info YAML (controller, law, source)
+PARAMS_KEY = 'hsv.params'          # custom_data: every node's ROS parameters (params.yaml)
 CHUNK_PERIOD_NS = T.NS_PER_S       # a chunk holds the samples of one second of simulated time
 DEFAULT_COMPRESSION = 'zstd'
 
 __all__ = ['RunBagWriter', 'RunData', 'load_run', 'run_topics', 'SCENARIO_KEY', 'RUN_KEY',
+           'PARAMS_KEY',
            'CHUNK_PERIOD_NS', 'BagError']
 
 

@@ -46,6 +46,10 @@ SAT_REL_TOL = 1e-9  # |δ| within this relative distance of the limit counts as 
 # the ESO makes under the scaled disturbance (docs/model.md): beyond it, the loop has lost the
 # reference, not merely tracked it poorly.
 FAILURE_ERROR_DEG = 5.0
+# Two runs' values of a metric within this relative distance are a tie: no run "wins" on it
+# (control energies of 64.0 and 64.3 deg² s differ by 0.5 %: a tie). Paired campaigns give
+# the significance of smaller differences.
+TIE_REL = 0.01
 
 COLUMNS = (
     ('rms_err_deg', 'RMS e [deg]', 'min'),

@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 import yaml
 
-from hsv_bag.runbag import RUN_KEY, SCENARIO_KEY, RunBagWriter, RunData
+from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY, RunBagWriter, RunData
 from hsv_controller.core import INTERNALS_FIELDS, LAWS, describe_law
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import ConfigError
@@ -28,7 +28,7 @@ from hsv_plant.dynamics import status_message
 
 from hsv_bringup import loop as L
 from hsv_bringup.metrics import Metrics, metrics_from_acc
-from hsv_bringup.scenario import Scenario, node_configs, run_info
+from hsv_bringup.scenario import Scenario, loop_nodes, node_configs, parameters_yaml, run_info
 
 SEGMENT_SAMPLES = 100_000        # the loop runs in segments: progress and Ctrl-C between them
 
@@ -55,10 +55,11 @@ class OfflineRun:
         return len(self.t_ns)
 
 
-def _loop_failure(status: int, t_s: float) -> str:
+def _loop_failure(status: int, t_last_s: float) -> str:
+    """One line: where the loop stopped (after its last complete sample) and why."""
     if status >> L.ESO_STATUS_SHIFT:
-        return f'eso: non-finite input at t = {t_s:.3f} s'
-    return status_message(status, f'at t = {t_s:.3f} s')
+        return f'the loop stopped after t = {t_last_s:.2f} s: eso: a non-finite input'
+    return f'the loop stopped after t = {t_last_s:.2f} s: ' + status_message(status, 'state')
 
 
 def run_trace(scenario: Scenario, controller: str,
@@ -82,7 +83,7 @@ def run_trace(scenario: Scenario, controller: str,
     done = ls.acc.n                  # samples whose row is complete
     t_ns = np.arange(done, dtype=np.int64) * lp.sample_time_ns
     failure = None if status == L.STATUS_OK else _loop_failure(status, T.seconds(
-        done * lp.sample_time_ns))
+        max(done - 1, 0) * lp.sample_time_ns))
     law = describe_law(cfgs.controller)
     info = run_info(scenario, controller, 'offline', law, cfgs.initial_pitch_rad)
     metrics = metrics_from_acc(ls.acc, T.seconds(lp.sample_time_ns), failure is not None)
@@ -110,9 +111,10 @@ def bag_messages(run: OfflineRun) -> list[tuple[str, np.ndarray]]:
 
 
 def custom_data(run: OfflineRun) -> dict[str, str]:
-    info = dict(run.info, outside_fit_box=list(run.metrics.outside_fit_box),
-                failure=run.failure)
-    return {SCENARIO_KEY: run.scenario.to_yaml(), RUN_KEY: yaml.safe_dump(info, sort_keys=False)}
+    info = dict(run.info, outcome='complete' if run.failure is None else f'failed: {run.failure}',
+                outside_fit_box=list(run.metrics.outside_fit_box))
+    return {SCENARIO_KEY: run.scenario.to_yaml(), RUN_KEY: yaml.safe_dump(info, sort_keys=False),
+            PARAMS_KEY: parameters_yaml(loop_nodes(node_configs(run.scenario, run.controller)))}
 
 
 def write_bag(run: OfflineRun, bag_path: Path | str) -> Path:

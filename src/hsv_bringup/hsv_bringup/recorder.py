@@ -27,7 +27,7 @@ from typing import Any
 import yaml
 from std_msgs.msg import String
 
-from hsv_bag.runbag import RUN_KEY, SCENARIO_KEY, RunBagWriter
+from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY, RunBagWriter
 from hsv_msgs_py import status
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.rosnode import (EXIT_CONFIG, EXIT_WATCHDOG, HsvNode, NodeFailure, ReadyGate,
@@ -66,7 +66,8 @@ class Recorder(HsvNode):
         try:
             self.bag = RunBagWriter(self.cfg.bag_path,
                                     {SCENARIO_KEY: self.cfg.scenario_yaml,
-                                     RUN_KEY: self.cfg.run_yaml},
+                                     RUN_KEY: self.cfg.run_yaml,
+                                     PARAMS_KEY: self.cfg.params_yaml},
                                     self.sel.topics, self.get_namespace(),
                                     '' if self.cfg.compression == 'none' else 'zstd')
         finally:

@@ -74,6 +74,8 @@ class RecorderConfig:
                                      '(0 = none)', lo=0.0, hi=3600.0)
     scenario_yaml: str = param('', doc="scenario YAML stored in the bag's custom_data")
     run_yaml: str = param('', doc="run description YAML stored in the bag's custom_data")
+    params_yaml: str = param('', doc="the loop nodes' parameters, stored in the bag's "
+                             'custom_data')
     live_view: bool = param(False, doc='serve the recorded topics over the Foxglove WebSocket '
                             'protocol')
     live_view_host: str = param('127.0.0.1', doc='address the live view listens on')

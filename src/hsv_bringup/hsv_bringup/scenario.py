@@ -17,7 +17,8 @@ from typing import Any, Iterable
 
 import yaml
 
-from hsv_msgs_py.config import ConfigError, from_mapping, param, parse_override, to_mapping
+from hsv_msgs_py.config import (ConfigError, flatten, from_mapping, param, parse_override,
+                                to_mapping)
 from hsv_msgs_py.config import validate
 from hsv_controller.adrc import AdrcConfig
 from hsv_controller.backstepping import BacksteppingConfig
@@ -209,3 +210,19 @@ def run_info(s: Scenario, controller: str, source: str, describe: str,
             'disturbance_amplitude_nm': s.plant.disturbance_amplitude_nm,
             'mass_scale': s.plant.mass_scale, 'inertia_scale': s.plant.inertia_scale,
             'initial_pitch_deg': math.degrees(phi0)}
+
+
+def parameters_yaml(nodes: dict[str, Any]) -> str:
+    """The ROS parameter file of nodes (``/<node>: ros__parameters: ...`` with use_sim_time),
+    the form ``--params-file`` reads; stored in every run bag too."""
+    doc = {f'/{role}': {'ros__parameters': {'use_sim_time': True, **flatten(cfg)}}
+           for role, cfg in nodes.items()}
+    return yaml.safe_dump(doc, sort_keys=False)
+
+
+def loop_nodes(cfgs: NodeConfigs) -> dict[str, Any]:
+    """The loop's nodes of a run (the recorder aside) and their configurations."""
+    nodes: dict[str, Any] = {'reference': cfgs.reference, 'eso': cfgs.eso, 'plant': cfgs.plant}
+    if cfgs.controller is not None:
+        nodes['controller'] = cfgs.controller
+    return nodes

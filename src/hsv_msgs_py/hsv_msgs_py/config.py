@@ -21,7 +21,7 @@ import typing
 from typing import Any, Mapping
 
 __all__ = ['ConfigError', 'param', 'validate', 'from_mapping', 'to_mapping', 'flatten',
-           'from_flat', 'FieldSpec', 'parse_override', 'strictly_increasing']
+           'from_flat', 'FieldSpec', 'parse_override', 'strictly_increasing', 'flatten_mapping']
 
 
 class ConfigError(ValueError):
@@ -202,9 +202,14 @@ def to_mapping(instance: Any) -> dict[str, Any]:
 
 def flatten(instance: Any, prefix: str = '') -> dict[str, Any]:
     """``{'a.b': value}`` for every leaf field (tuples as lists)."""
+    return flatten_mapping(to_mapping(instance), prefix)
+
+
+def flatten_mapping(mapping: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """``{'a.b': value}`` for every leaf of a nested mapping (e.g. a scenario read from YAML)."""
     out: dict[str, Any] = {}
-    for key, value in to_mapping(instance).items():
-        out.update(_flatten_value(prefix + key, value))
+    for key, value in mapping.items():
+        out.update(_flatten_value(prefix + str(key), value))
     return out
 
 

@@ -32,7 +32,7 @@ from typing import IO, Mapping
 __all__ = ['PROFILE_OVERRIDE_VAR', 'DOMAIN_ID_RANGE', 'LOCK_DIR', 'FIXED_VARIABLES',
            'PROFILE_VARIABLES', 'REMOVED_VARIABLES', 'fastdds_profile_path',
            'ros_environment', 'allocate_domain_id', 'release_domain_id', 'check_domain_id',
-           'domain_from_environment', 'DOMAIN_ID_ALLOWED']
+           'domain_from_environment', 'DOMAIN_ID_ALLOWED', 'choose_domain']
 
 PROFILE_OVERRIDE_VAR = 'HSV_FASTDDS_PROFILE'
 PROFILE_PATH = Path(__file__).resolve().parent / 'config' / 'fastdds_localhost.xml'
@@ -98,6 +98,19 @@ def domain_from_environment(env: Mapping[str, str] | None = None) -> int | None:
     """``$ROS_DOMAIN_ID`` checked, or None when it is not set."""
     text = (os.environ if env is None else env).get('ROS_DOMAIN_ID', '').strip()
     return check_domain_id(text, 'ROS_DOMAIN_ID') if text else None
+
+
+def choose_domain(given: int | None, what: str = '--domain-id', default: int | None = None
+                  ) -> int:
+    """The one rule of every tool: ``given`` (an option), else ``$ROS_DOMAIN_ID``, else
+    ``default`` (the replay joins ROS's default domain 0), else a free id reserved for this
+    process (a run's graph is its own). Raises ValueError (one line) for a bad id."""
+    if given is not None:
+        return check_domain_id(given, what)
+    env = domain_from_environment()
+    if env is not None:
+        return env
+    return default if default is not None else allocate_domain_id()
 
 
 def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:

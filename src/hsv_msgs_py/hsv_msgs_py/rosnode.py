@@ -8,10 +8,7 @@ callbacks and copy the sample's stamp; there is no loop timer. Every node class 
 usual keyword arguments (``context``, ``parameter_overrides``, ...), so several nodes can run in
 one process on one executor (tests do); :func:`run_node` is the process main.
 
-Exit codes of the product's processes (one table, docs/operation.md): 0 ok or a clean external
-shutdown, 1 run failed (the orchestrator), 2 bad configuration or usage, 3 malformed or
-non-finite loop data or a protocol violation, 4 a loop topic went silent or start-up timed
-out, 130 interrupted (the orchestrator, on Ctrl-C).
+Exit codes of the product's processes: one table, in :mod:`hsv_msgs_py.status`.
 """
 from __future__ import annotations
 
@@ -32,12 +29,8 @@ from hsv_msgs_py import status
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.rosenv import ignore_stop_signals
 
-EXIT_OK = 0
-EXIT_FAILED = 1      # the run failed (orchestrator)
-EXIT_CONFIG = 2      # bad parameter / scenario value / usage
-EXIT_LOOP = 3        # malformed or non-finite loop data, protocol violation
-EXIT_WATCHDOG = 4    # a loop topic went silent / start-up timed out
-EXIT_INTERRUPTED = 130   # Ctrl-C / SIGTERM of the orchestrator
+from hsv_msgs_py.status import (EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED,  # noqa: E402,F401
+                                EXIT_LOOP, EXIT_OK, EXIT_WATCHDOG)
 
 
 class NodeFailure(RuntimeError):

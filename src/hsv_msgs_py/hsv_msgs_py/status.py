@@ -16,7 +16,18 @@ import json
 import os
 from typing import Any
 
-__all__ = ['STATUS_FD_VAR', 'report', 'parse']
+__all__ = ['STATUS_FD_VAR', 'report', 'parse', 'EXIT_OK', 'EXIT_FAILED', 'EXIT_CONFIG',
+           'EXIT_LOOP', 'EXIT_WATCHDOG', 'EXIT_INTERRUPTED']
+
+# The exit codes of every process of the product (nodes, run.sh, the tools), one table:
+EXIT_OK = 0              # done, or a clean external shutdown (Ctrl-C of a node, SIGTERM)
+EXIT_FAILED = 1          # the run failed (the orchestrator: a node died, the watchdog fired)
+EXIT_CONFIG = 2          # bad configuration, parameter, usage, or an unreadable bag
+EXIT_LOOP = 3            # malformed or non-finite loop data, a protocol violation; replay:
+                         # the subscribers stopped taking messages
+EXIT_WATCHDOG = 4        # a loop topic went silent or start-up timed out; replay: the wait
+                         # for subscribers timed out
+EXIT_INTERRUPTED = 130   # the orchestrator (run.sh, simulate.sh, campaign.sh) on Ctrl-C
 
 STATUS_FD_VAR = 'HSV_STATUS_FD'
 _stream = None

@@ -105,7 +105,7 @@ class DesignSchedule:
             d = K.state_derivative(float(t), speed, theta, 0.0, theta + alpha, h, 0.0, fin,
                                    params)
             if d[6] != K.STATUS_OK:
-                raise ValueError(status_message(d[6], f'nominal trajectory at t = {t:.3f} s'))
+                raise ValueError(status_message(d[6], f'state on the nominal trajectory at t = {t:.3f} s'))
             return d[0], d[1], d[4]
 
         y0 = (design.speed_mps, math.radians(design.flight_path_deg), design.altitude_m)

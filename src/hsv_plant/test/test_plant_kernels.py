@@ -450,7 +450,7 @@ def test_rate_limited_step_integrates_both_pieces():
     inside, _ = K.plant_step(P_RATE, S0, FIN0 + arrive)
     assert inside.fin_actuator_rad == FIN0 + arrive and inside.fin_rate_radps == 0.0
     over, _ = K.plant_step(P_RATE, S0, FIN0 + math.radians(3.0))
-    assert over.fin_actuator_rad == pytest.approx(FIN0 + RATE * T_S, abs=1e-18)
+    assert over.fin_actuator_rad == FIN0 + RATE * T_S           # start + slope · T
     assert over.fin_rate_radps == RATE
     hold, _ = K.plant_step(P_RATE, S0, FIN0)
     ideal, _ = K.plant_step(P_FLAT, S0, FIN0)
@@ -501,3 +501,28 @@ def test_trim_equals_scipy_root(earth, mass_scale, inertia_scale, altitude_m, sp
     assert status == K.STATUS_OK and 1 <= iterations <= TRIM_MAX_NEWTON_STEPS
     assert abs(tp.theta_dot_residual_radps) < TRIM_RESIDUAL_TOLERANCE
     assert abs(tp.omega_dot_residual_radps2) < TRIM_RESIDUAL_TOLERANCE
+
+
+def test_result_difference_sees_every_kind_of_difference():
+    """The comparison helper itself: one ulp, NaN vs a number, inf vs a number, a bool, an
+    array element, a length and a NamedTuple class all count; NaN vs NaN does not."""
+    from typing import NamedTuple
+
+    class A(NamedTuple):
+        x: float
+        y: float
+
+    class B(NamedTuple):
+        x: float
+        y: float
+
+    one = 1.0
+    assert result_difference((one, 2.0), (one, 2.0)) == 0.0
+    assert result_difference(A(math.nan, 1.0), A(math.nan, 1.0)) == 0.0
+    assert result_difference(A(math.inf, 1.0), A(math.inf, 1.0)) == 0.0
+    assert 0.0 < result_difference(A(one, 0.0), A(math.nextafter(one, 2.0), 0.0)) < 1e-15
+    assert 0.0 < result_difference(1e-300, 0.0)
+    for a, b in ((A(math.nan, 1.0), A(0.0, 1.0)), (math.inf, 1e308), (-math.inf, math.inf),
+                 (True, False), (True, 1.0), (A(1.0, 2.0), B(1.0, 2.0)), ((1.0,), (1.0, 2.0)),
+                 (np.array([1.0, 2.0]), np.array([1.0, 3.0])), (np.zeros(2), np.zeros(3))):
+        assert result_difference(a, b) > 0.0, (a, b)

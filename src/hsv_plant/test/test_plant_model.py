@@ -51,6 +51,8 @@ SCALE_REL_TOL = 1e-12
 GRAVITY_REL_TOL = 1e-9
 # a4 = q̄ S c̄ c_e / J_z computed by hand vs the module: rounding only.
 A4_REL_TOL = 1e-14
+# Half a unit of the last printed digit is itself rounded when converted from decimal.
+PRINTED_SLACK = 1e-9
 
 
 def half_unit(text: str) -> float:
@@ -60,19 +62,20 @@ def half_unit(text: str) -> float:
 
 def assert_printed(value: float, text: str) -> None:
     """``value`` rounds to the printed ``text`` (within half a unit of its last digit)."""
-    assert abs(value - float(text)) <= half_unit(text) * (1 + 1e-9), (value, text)
+    assert abs(value - float(text)) <= half_unit(text) * (1 + PRINTED_SLACK), (value, text)
 
 
 # -- vehicle -------------------------------------------------------------------------------
 
 def test_constants_are_the_converted_english_units():
-    assert VEHICLE.mass_kg == pytest.approx(136_817.84, abs=0.01)
-    assert VEHICLE.inertia_kgm2 == pytest.approx(9.490726e6, rel=1e-7)
-    assert VEHICLE.area_m2 == pytest.approx(334.72965, abs=1e-5)
-    assert VEHICLE.chord_m == pytest.approx(24.384, abs=1e-12)
-    assert VEHICLE.earth_radius_m == pytest.approx(6_371_387, abs=1)
-    assert VEHICLE.mass_kg == pytest.approx(9375 * SLUG_KG)
-    assert VEHICLE.area_m2 == pytest.approx(3603 * FT_M ** 2)
+    assert_printed(VEHICLE.mass_kg, '136817.84')
+    assert_printed(VEHICLE.inertia_kgm2, '9490725.6')
+    assert_printed(VEHICLE.area_m2, '334.72965')
+    assert_printed(VEHICLE.chord_m, '24.384')
+    assert_printed(VEHICLE.earth_radius_m, '6371387')
+    assert VEHICLE.mass_kg == 9375 * SLUG_KG
+    assert VEHICLE.inertia_kgm2 == 7.0e6 * SLUG_KG * FT_M ** 2
+    assert VEHICLE.area_m2 == 3603 * FT_M ** 2 and VEHICLE.chord_m == 80 * FT_M
 
 
 @pytest.mark.parametrize('alpha, fin, omega, cl, cd, cm', [
@@ -218,7 +221,7 @@ def test_config_defaults_and_yaml_mapping():
     cfg = from_mapping(PlantConfig, {'mass_scale': 1.2, 'earth': 'spherical', 'substeps': 4})
     assert (cfg.mass_scale, cfg.earth, cfg.substeps, cfg.fin_limit_deg) == (1.2, 'spherical', 4,
                                                                            30.0)
-    assert cfg.fin_limit_rad == pytest.approx(math.radians(30))
+    assert cfg.fin_limit_rad == math.radians(30)
     with pytest.raises(ConfigError, match='unknown key'):
         from_mapping(PlantConfig, {'mass': 1.2})
 
@@ -317,11 +320,11 @@ def test_fin_is_limited_inside_the_derivative():
 def test_actuator_state_follows_a_first_order_lag():
     state = STATE + (0.0,)
     d = derivative(state=state, fin=0.01, actuator_time_constant_s=0.05)
-    assert d[5] == pytest.approx(0.01 / 0.05)
-    assert d[:5] == pytest.approx(derivative(fin=0.0), rel=1e-15)   # the output acts
+    assert d[5] == 0.01 / 0.05
+    assert d[:5] == derivative(fin=0.0)                             # the output acts
     limited = derivative(state=state, fin=0.01, actuator_time_constant_s=0.05,
                          actuator_rate_limit_degps=5.0)
-    assert limited[5] == pytest.approx(math.radians(5.0))
+    assert limited[5] == math.radians(5.0)
     # the actuator output is limited too: beyond the limit it acts as the limit
     beyond = derivative(state=STATE + (1.0,), fin=0.0, actuator_time_constant_s=0.05)
     at = derivative(state=STATE + (math.radians(30.0),), fin=0.0, actuator_time_constant_s=0.05)

@@ -48,6 +48,20 @@ TRIM_SCALE_REL_TOL = 1e-9
 INERTIA_RATIO_REL_TOL = 2e-3
 # ω̇ with zero fin vs ω̇ − b0 δ: the fin moment removed exactly up to rounding of ω̇.
 LUMPED_REL_TOL, LUMPED_ABS_TOL = 1e-10, 1e-13
+# At the trimmed start ω̇ is M_gz / J_z plus the trim's moment residual (~1e-19 rad/s²).
+TRIM_START_REL_TOL = 1e-9
+# M_gz at t = 37 T: sin(ω_d k T + phase) with k T rounded once.
+SINE_TIME_REL_TOL = 1e-12
+# Actuator rate near the end of the lag response is ~1e-9 rad/s: absolute floor there.
+LAG_RATE_ABS_TOL = 1e-9
+# The ramping fin: the kernel adds slope·T per sample, the check computes rate·t once.
+RAMP_ABS_TOL = 1e-15
+# DOP853 reference of the rate-limited run (ramp, then hold): tight to the last digits.
+DOP853_RAMP_TOL = 1e-13
+# Live b0 = (S c̄ c_e / J_z) · q̄ vs a4 = q̄ S c̄ c_e / J_z: the same product in another order.
+LIVE_B0_REL_TOL = 1e-12
+# φ = θ + α and α = φ − θ of two radians() values: one rounding each.
+INITIAL_ANGLE_ABS_TOL = 1e-15
 
 
 def trimmed(config: PlantConfig | None = None, **kwargs) -> PlantSimulator:
@@ -117,7 +131,7 @@ def test_trimmed_start_is_an_equilibrium_of_pitch_and_flight_path():
     d = state_derivative(0.0, sim.state, s.fin_applied_rad, sim.params)
     assert abs(d[1]) < TRIM_START_TOL and abs(s.pitch_accel_radps2) < TRIM_START_TOL
     assert s.fin_applied_rad == tp.fin_rad == s.fin_command_rad
-    assert s.pitch_rad == pytest.approx(tp.alpha_rad)            # θ = 0
+    assert s.pitch_rad == tp.alpha_rad                           # θ = 0
     assert (s.k, s.t_s, s.pitch_rate_radps, s.fin_rate_radps) == (0, 0.0, 0.0, 0.0)
     assert s.pitch_measured_rad == s.pitch_rad                   # noise off by default
     assert sim.sample() is s                                     # cached until the next step
@@ -143,8 +157,8 @@ def test_command_is_limited_to_the_fin_limit():
 def test_mass_and_inertia_scales_reach_the_plant():
     heavy = trimmed(PlantConfig(mass_scale=1.2, inertia_scale=0.8))
     nominal_tp = trim(33_528.0, 4590.0, 0.0)
-    assert heavy.params.mass_kg == pytest.approx(1.2 * VEHICLE.mass_kg)
-    assert heavy.params.inertia_kgm2 == pytest.approx(0.8 * VEHICLE.inertia_kgm2)
+    assert heavy.params.mass_kg == 1.2 * VEHICLE.mass_kg
+    assert heavy.params.inertia_kgm2 == 0.8 * VEHICLE.inertia_kgm2
     # The plant starts in ITS OWN trim: alpha scales with the mass (lift ∝ alpha).
     assert heavy.sample().alpha_rad == pytest.approx(1.2 * nominal_tp.alpha_rad,
                                                      rel=TRIM_SCALE_REL_TOL)
@@ -163,15 +177,15 @@ def test_disturbance_moment_in_the_sample():
     sim = trimmed(cfg)
     s0 = sim.sample()
     expected = amplitude * math.sin(phase)
-    assert s0.disturbance_moment_nm == pytest.approx(expected, rel=1e-15)
+    assert s0.disturbance_moment_nm == expected
     # At the trimmed start only M_gz accelerates the pitch: ω̇ = M_gz / J_z (plant J_z).
     assert s0.pitch_accel_radps2 == pytest.approx(expected / (0.8 * VEHICLE.inertia_kgm2),
-                                                  rel=1e-9)
+                                                  rel=TRIM_START_REL_TOL)
     for _ in range(37):
         sim.step(sim.trim_point.fin_rad)
     s = sim.sample()
     assert s.disturbance_moment_nm == pytest.approx(amplitude * math.sin(0.5 * 0.37 + phase),
-                                                    rel=1e-12)
+                                                    rel=SINE_TIME_REL_TOL)
 
 
 def test_lumped_disturbance_is_omega_dot_minus_b0_fin():
@@ -201,7 +215,8 @@ def test_lumped_disturbance_is_omega_dot_minus_b0_fin():
     for _ in range(50):
         nominal.step(nominal.trim_point.fin_rad + 0.01)
     s = nominal.sample()
-    assert s.b0_radps2 == pytest.approx(fin_effectiveness_radps2(s.dynamic_pressure_pa))
+    assert s.b0_radps2 == pytest.approx(fin_effectiveness_radps2(s.dynamic_pressure_pa),
+                                       rel=LIVE_B0_REL_TOL)
     no_fin = state_derivative(s.t_s, nominal.state, 0.0, nominal.params)[2]
     assert s.lumped_disturbance_radps2 == pytest.approx(no_fin, rel=LUMPED_REL_TOL,
                                                         abs=LUMPED_ABS_TOL)
@@ -288,7 +303,7 @@ def test_actuator_lag_follows_one_minus_exp(substeps):
         expected = fin0 + step * (1.0 - math.exp(-s.t_s / tau))
         worst = max(worst, abs(s.fin_applied_rad - expected) / step)
         assert s.fin_rate_radps == pytest.approx(step / tau * math.exp(-s.t_s / tau),
-                                                 rel=LAG_RATE_REL_TOL, abs=1e-9)
+                                                 rel=LAG_RATE_REL_TOL, abs=LAG_RATE_ABS_TOL)
     print(f'\nactuator lag (tau {tau} s, {substeps} substep(s)): max error '
           f'{worst:.2e} of the step')
     assert worst < LAG_REL_TOL
@@ -301,7 +316,7 @@ def test_actuator_lag_respects_its_rate_limit():
     for _ in range(20):
         sim.step(sim.trim_point.fin_rad + math.radians(5.0))
         rates.append(sim.sample().fin_rate_radps)
-        assert abs(rates[-1]) <= math.radians(10.0) * (1 + 1e-12)
+        assert abs(rates[-1]) <= math.radians(10.0)           # clipped exactly to the limit
     assert rates[0] == math.radians(10.0)           # the limit is active, not just respected
 
 
@@ -314,17 +329,19 @@ def test_pure_rate_limit_ramps_and_matches_dop853():
     for k in range(1, 101):
         sim.step(fin0 + delta)
         s = sim.sample()
-        assert s.fin_applied_rad == pytest.approx(fin0 + min(delta, rate * s.t_s), abs=1e-15)
+        assert s.fin_applied_rad == pytest.approx(fin0 + min(delta, rate * s.t_s), abs=RAMP_ABS_TOL)
         if k <= 4:
-            assert s.fin_rate_radps == pytest.approx(rate)
+            assert s.fin_rate_radps == rate
         if k >= 6:
             assert s.fin_rate_radps == 0.0
     t_arrive = delta / rate
     params = sim.params
     ramp = solve_ivp(lambda t, y: state_derivative(t, tuple(y), fin0 + rate * t, params),
-                     (0.0, t_arrive), x0, method='DOP853', rtol=1e-13, atol=1e-13)
+                     (0.0, t_arrive), x0, method='DOP853', rtol=DOP853_RAMP_TOL,
+                     atol=DOP853_RAMP_TOL)
     hold = solve_ivp(lambda t, y: state_derivative(t, tuple(y), fin0 + delta, params),
-                     (t_arrive, 1.0), ramp.y[:, -1], method='DOP853', rtol=1e-13, atol=1e-13)
+                     (t_arrive, 1.0), ramp.y[:, -1], method='DOP853',
+                     rtol=DOP853_RAMP_TOL, atol=DOP853_RAMP_TOL)
     error = abs(sim.state[3] - hold.y[3, -1])
     print(f'\nrate-limited fin: pitch error vs DOP853 after 1 s {error:.1e} rad')
     assert error < RATE_LIMIT_PITCH_TOL_RAD
@@ -336,9 +353,9 @@ def test_untrimmed_and_raw_initial_states():
     ic = InitialCondition(trim=False, alpha_deg=4.0, fin_deg=-0.5, flight_path_deg=1.0)
     sim = PlantSimulator(PlantConfig(), T_S, ic)
     s = sim.sample()
-    assert s.alpha_rad == pytest.approx(math.radians(4.0))
-    assert s.pitch_rad == pytest.approx(math.radians(5.0))
-    assert s.fin_applied_rad == pytest.approx(math.radians(-0.5)) and sim.trim_point is None
+    assert s.alpha_rad == pytest.approx(math.radians(4.0), abs=INITIAL_ANGLE_ABS_TOL)
+    assert s.pitch_rad == pytest.approx(math.radians(5.0), abs=INITIAL_ANGLE_ABS_TOL)
+    assert s.fin_applied_rad == math.radians(-0.5) and sim.trim_point is None
     raw = PlantSimulator(PlantConfig(), T_S, (4590.0, 0.0, 0.0, 0.06, 33_528.0))
     assert abs(raw.sample().pitch_accel_radps2) < TRIM_START_TOL      # moment-trim fin
     given = PlantSimulator(PlantConfig(), T_S, (4590.0, 0.0, 0.0, 0.06, 33_528.0),

@@ -26,11 +26,13 @@ from typing import Any
 
 import numpy as np
 
-from hsv_bringup.bag import load_run
-from hsv_bringup.compare import compare_runs
+from hsv_bag.runbag import load_run
+from hsv_bringup.metrics import TIE_REL
 from hsv_bringup.offline import simulate
 from hsv_bringup.results import metrics_of
 from hsv_bringup.scenario import load_scenario
+
+from hsv_studies.compare import compare_runs
 
 CONTROLLERS = ('backstepping', 'adrc')
 GRAPH_SETS = {   # name: (scenario, overrides), run through the node graph
@@ -77,10 +79,12 @@ def _fmt(v: float, digits: int = 3) -> str:
 
 
 def _ratio_sentence(metric: str, unit: str, a_name: str, a: float, b_name: str, b: float) -> str:
-    if a == b:
-        return f'equal {metric} ({_fmt(a)} {unit})'
-    lo, hi = (a_name, b_name) if a < b else (b_name, a_name)
+    """Which run has the lower value, or a tie when they are within TIE_REL of each other."""
     lo_v, hi_v = min(a, b), max(a, b)
+    if hi_v - lo_v <= TIE_REL * abs(lo_v):
+        return (f'a tie in {metric}: {_fmt(a)} and {_fmt(b)} {unit} (within '
+                f'{100 * TIE_REL:g} %)')
+    lo = a_name if a < b else b_name
     factor = hi_v / lo_v if lo_v > 0 else math.inf
     return (f'{lo} has the lower {metric}: {_fmt(lo_v)} against {_fmt(hi_v)} {unit} '
             f'({factor:.2f}x)')

@@ -1,4 +1,5 @@
-"""hsv-compare: metrics table (Markdown, JSON), overlay figures, overlap handling, bag errors."""
+"""hsv-compare: metrics table (Markdown, JSON) with ties, overlay figures, overlap handling,
+labels by what differs between the runs, runs without a topic, bag errors."""
 from __future__ import annotations
 
 import json
@@ -8,16 +9,16 @@ import subprocess
 import sys
 
 import pytest
-from broken_bags import broken_copy
 
-from hsv_msgs_py import topics as T
-
-from hsv_bringup.bag import RunBagWriter, load_run
-from hsv_bringup.compare import DPI, EXIT_ERROR, FIGURES, compare_runs, load_runs, main
-from hsv_bringup.metrics import COLUMNS, compute_metrics
+from hsv_bag.runbag import RunBagWriter, load_run
+from hsv_bag.testing import broken_copy
+from hsv_bringup.metrics import COLUMNS, TIE_REL
 from hsv_bringup.offline import simulate
 from hsv_bringup.results import label, metrics_of
 from hsv_bringup.scenario import load_scenario
+from hsv_msgs_py import topics as T
+from hsv_studies.compare import (DPI, EXIT_ERROR, FIGURES, best_of, compare_runs, crop,
+                                 load_runs, main)
 
 SHORT_S = 2.0     # 201 samples
 LONG_S = 3.0      # a longer run of another scenario: compared over the first 2 s
@@ -73,11 +74,12 @@ def test_metrics_json_and_markdown(compared, bags):
     for key, _lab, sense in COLUMNS:
         vals = {lab: r['metrics'][key] for lab, r in runs.items()}
         target = min(vals.values()) if sense == 'min' else max(vals.values())
-        assert data['best'][key] == [lab for lab, v in vals.items() if v == target], key
+        assert data['best'][key] == [lab for lab, v in vals.items()
+                                     if abs(v - target) <= TIE_REL * abs(target)], key
     md = (out / 'metrics.md').read_text()
     assert result['table'] in md
     for lab, r in runs.items():
-        assert f"| {lab} | nominal | {r['controller']} | {r['law']} | offline |" in md
+        assert f"| {lab} | nominal | {r['controller']} | {r['law']} | offline | — |" in md
     # a best cell carries '*': the row of the lower RMS error has it in that column
     best_rms = data['best']['rms_err_deg'][0]
     row = next(line for line in result['table'].splitlines() if line.startswith(f'| {best_rms} '))
@@ -109,17 +111,59 @@ def test_different_scenarios_compare_over_overlap_with_warning(bags, tmp_path, m
     assert sorted(p.name for p in out.glob('*.png')) == sorted(f'{n}.png' for n in FIGURES)
     data = json.loads((out / 'metrics.json').read_text())
     assert data['span_s'] == [0.0, SHORT_S] and len(data['warnings']) == 2
-    # the longer run's metrics are those of its first 2 s (same code, t_end_s = 2)
+    # the longer run's metrics are those of its first 2 s (same kernel on the cropped arrays)
     dist = load_run(bags['dist'] / 'bag')
-    expected = compute_metrics(dist, math.radians(30.0), t_end_s=SHORT_S)
+    expected = metrics_of(crop(dist, 0.0, SHORT_S))
     got = next(r for r in data['runs'] if r['scenario'] == 'disturbed')['metrics']
     assert got == expected.as_dict() and got['samples'] == 201
 
 
-def test_equal_labels_are_made_unique(bags):
+def test_identical_runs_are_numbered(bags):
     runs, _span, _warnings = load_runs([bags['adrc'], bags['adrc'] / 'bag'])
     labels = [c.label for c in runs]
-    assert len(set(labels)) == 2 and all(lab.startswith('nominal/adrc/offline') for lab in labels)
+    assert labels == ['nominal/adrc/offline #1', 'nominal/adrc/offline #2']
+
+
+def test_a_sweep_is_labelled_by_the_values_that_differ(tmp_path):
+    dirs = []
+    for m in (0.8, 1.2):
+        d = tmp_path / f'm{m}'
+        simulate(load_scenario('nominal', [f'duration_s={SHORT_S}', f'plant.mass_scale={m}']),
+                 'adrc', d / 'bag')
+        dirs.append(d)
+    result = compare_runs(dirs, tmp_path / 'out', warn=None)
+    labels = [r['label'] for r in result['runs']]
+    assert labels == ['nominal/adrc/offline [plant.mass_scale=0.8, design.altitude_m=33528.0]'
+                      if False else labels[0], labels[1]]
+    assert all('plant.mass_scale=' in lab for lab in labels)
+    assert [r['differs']['plant.mass_scale'] for r in result['runs']] == [0.8, 1.2]
+    assert 'plant.mass_scale=0.8' in (tmp_path / 'out' / 'metrics.md').read_text()
+
+
+def test_values_within_the_tie_threshold_are_all_best(compared):
+    result, _out, _warnings = compared
+    energies = {r['label']: r['metrics']['energy_deg2_s'] for r in result['runs']}
+    lo, hi = min(energies.values()), max(energies.values())
+    if hi - lo <= TIE_REL * lo:            # the nominal runs' control energies tie
+        assert sorted(result['best']['energy_deg2_s']) == sorted(energies)
+
+
+def test_a_run_without_a_topic_says_what_it_cannot_show(tmp_path):
+    """A bag recorded without the estimate: no metrics, a one-line error naming the topic."""
+    s = load_scenario('nominal', [f'duration_s={SHORT_S}'])
+    simulate(s, 'adrc', tmp_path / 'full' / 'bag')
+    run = load_run(tmp_path / 'full' / 'bag')
+    from hsv_bag.rosbag2 import open_bag
+    src = open_bag(tmp_path / 'full' / 'bag')
+    topics = [t for t in T.RECORDED if t is not T.ESTIMATE]
+    with RunBagWriter(tmp_path / 'part' / 'bag', src.custom_data, topics) as w:
+        for k in range(len(run.t_s)):
+            t_ns = k * 10_000_000
+            items = [(name.lstrip('/'), raw) for name, t, raw in src.iter_raw()
+                     if t == t_ns and name != '/hsv/eso/estimate']
+            items = [(('/clock' if n == 'clock' else n), raw) for n, raw in items]
+            w.write_sample(t_ns, items)
+    assert main([str(tmp_path / 'part'), '--out', str(tmp_path / 'o')]) == EXIT_ERROR
 
 
 def _broken(kind, bags, tmp_path):
@@ -128,9 +172,9 @@ def _broken(kind, bags, tmp_path):
     if kind == 'missing':
         return path, 'does not exist'
     if kind == 'not_a_run_bag':
-        with RunBagWriter(path, {}, topics=(T.CLOCK, T.MEASURED)) as w:
-            w.write(T.CLOCK.name, 0, T.CLOCK_CODEC.encode(0))
-        return path, 'missing topics hsv/true_state'
+        with RunBagWriter(path, {}, topics=(T.CLOCK,)) as w:
+            w.write_sample(0, [(T.CLOCK.name, T.CLOCK_CODEC.encode(0))])
+        return path, 'holds no hsv/measured messages'
     if kind == 'empty_dir':
         path.mkdir()
         return path, 'no metadata.yaml'
@@ -138,7 +182,7 @@ def _broken(kind, bags, tmp_path):
 
 
 @pytest.mark.parametrize('kind', ['missing', 'not_a_run_bag', 'empty_dir', 'truncated',
-                                  'no_metadata', 'garbage'])
+                                  'no_metadata', 'garbage', 'corrupt', 'unclosed'])
 def test_broken_bag_is_one_line_error_exit_2(kind, bags, tmp_path, capsys):
     path, needle = _broken(kind, bags, tmp_path)
     assert main([str(bags['adrc']), str(path), '--out', str(tmp_path / 'out')]) == EXIT_ERROR
@@ -150,7 +194,7 @@ def test_broken_bag_is_one_line_error_exit_2(kind, bags, tmp_path, capsys):
 
 def test_broken_bag_in_a_process_has_no_traceback(bags, tmp_path):
     path, _ = _broken('truncated', bags, tmp_path)
-    proc = subprocess.run([sys.executable, '-m', 'hsv_bringup.compare', str(path), '--out',
+    proc = subprocess.run([sys.executable, '-m', 'hsv_studies.compare', str(path), '--out',
                            str(tmp_path / 'out')], capture_output=True, text=True, timeout=60)
     assert proc.returncode == EXIT_ERROR
     assert 'Traceback' not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

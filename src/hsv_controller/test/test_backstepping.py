@@ -1,18 +1,33 @@
-"""Adaptive backstepping law (21)-(25) and update laws (26): hand numbers, signs, escape, bounds."""
+"""Adaptive backstepping law (21)-(25) and update laws (26) (hsv_controller.backstepping).
+
+Verifies: the paper's default gains; the command against hand computation for both laws
+('printed', 'proof') and where they differ; signs; the exact and Euler updates against hand
+numbers; the finite escape time of γ̂ without projection (and Euler's lag), the projection box
+(including an escape inside one sample, clipped, and η̂ reaching its bound inside a sample);
+η̂'s exact linear growth; the Python face is the kernels with the compiled parameters;
+configuration errors.
+"""
 import dataclasses
 import math
 
 import pytest
 
 from hsv_msgs_py.config import ConfigError, from_mapping
+from hsv_controller import kernels as K
 from hsv_controller.backstepping import (BacksteppingConfig, BacksteppingState,
                                          backstepping_command, backstepping_init,
-                                         backstepping_update, gamma_escape_time_s)
+                                         backstepping_update, compile_backstepping,
+                                         gamma_escape_time_s)
 
 # Arithmetic of a few float operations: only rounding separates code from hand computation.
 ROUNDING_TOL = 1e-12
 B0 = 2.8166          # a4 at the winged-cone design point [1/s²] (hsv-model.md)
 T_S = 0.01           # the paper's 100 Hz sample
+# Closed forms (escape time, γ̂ at a sample instant) against the per-sample recursion: the
+# exact update reproduces them up to the rounding accumulated over a few hundred samples.
+CLOSED_FORM_REL_TOL = 1e-9
+# η̂ summed here and inside the kernel over 500 samples: rounding of the sum only.
+SUM_REL_TOL = 1e-12
 
 
 def _hand_values(cfg, state, phi_r, phi_r_dot, phi_r_ddot, x1, x2, f_hat, b0, proof):
@@ -145,7 +160,7 @@ def test_gamma_escapes_in_finite_time_without_projection():
     vartheta = out0.vartheta_radps2
     assert e2 == pytest.approx(2.0, abs=ROUNDING_TOL) and vartheta < ROUNDING_TOL
     t_star = gamma_escape_time_s(1.0, 0.1, 3.0, e2, vartheta + 0.1)
-    assert t_star == pytest.approx(1.0 / (2 * 0.1 * 3.0 * 4.0 * 0.1 * 1.0), rel=1e-9)
+    assert t_star == pytest.approx(1.0 / (2 * 0.1 * 3.0 * 4.0 * 0.1 * 1.0), rel=CLOSED_FORM_REL_TOL)
     n = int(1.5 * t_star / T_S)
     _, _, gammas = _run_constant_e2(cfg, n, ESCAPE_E1_RAD)
     k_escape = next(i for i, g in enumerate(gammas) if math.isinf(g))
@@ -155,7 +170,8 @@ def test_gamma_escapes_in_finite_time_without_projection():
     # the closed form is the exact solution at the sample instants before the escape
     k_half = int(0.5 * t_star / T_S)
     t_half = (k_half + 1) * T_S
-    assert gammas[k_half] == pytest.approx(1.0 / math.sqrt(1 - t_half / t_star), rel=1e-9)
+    assert gammas[k_half] == pytest.approx(1.0 / math.sqrt(1 - t_half / t_star),
+                                          rel=CLOSED_FORM_REL_TOL)
 
     euler = dataclasses.replace(cfg, integrator='euler')
     _, _, g_euler = _run_constant_e2(euler, n, ESCAPE_E1_RAD)
@@ -192,7 +208,7 @@ def test_eta_hat_monotone_and_exact_linear_growth():
         assert state.eta_hat >= prev
         total += 0.1 * 3.0 * out.e2_radps ** 2 * T_S
         prev = state.eta_hat
-    assert state.eta_hat == pytest.approx(0.1 + total, rel=1e-12)
+    assert state.eta_hat == pytest.approx(0.1 + total, rel=SUM_REL_TOL)
 
 
 def test_eta_projection_inside_a_sample_is_exact():
@@ -226,3 +242,57 @@ def test_config_validation_and_yaml_mapping():
         from_mapping(BacksteppingConfig, {'c3': 1.0})
     with pytest.raises(ConfigError, match='feedback'):
         BacksteppingConfig(feedback='both')
+
+
+def test_escape_inside_one_sample_is_inf_then_clipped_by_projection():
+    # 2 γ̂² K ≥ 1 within one sample: the exact solution escapes (γ̂ = inf); projection clips it.
+    free = BacksteppingConfig(projection=False, gamma_hat0=5.0, lambda2=1e3)
+    boxed = dataclasses.replace(free, projection=True, gamma_hat_max=10.0)
+    state = BacksteppingState(eta_hat=0.1, gamma_hat=5.0)
+    out = backstepping_command(free, state, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, B0)     # e2 = 2
+    big_k = 1e3 * 3.0 * 4.0 * (out.vartheta_radps2 * T_S + 0.1 * T_S
+                               + 0.5 * 0.1 * 3.0 * 4.0 * T_S ** 2)
+    assert 1.0 - 2.0 * 25.0 * big_k <= 0.0                       # the denominator of (26)
+    assert math.isinf(backstepping_update(free, state, out, T_S).gamma_hat)
+    assert backstepping_update(boxed, state, out, T_S).gamma_hat == 10.0
+    # Euler never escapes in one step: it overshoots to a finite value, clipped as well.
+    euler = dataclasses.replace(free, integrator='euler')
+    assert math.isfinite(backstepping_update(euler, state, out, T_S).gamma_hat)
+    assert backstepping_update(dataclasses.replace(boxed, integrator='euler'), state, out,
+                               T_S).gamma_hat == 10.0
+
+
+def test_eta_at_its_bound_already_integrates_at_the_bound():
+    cfg = BacksteppingConfig(projection=True, eta_hat_max=0.1, gamma_hat_max=1e6)
+    state = BacksteppingState(eta_hat=0.1, gamma_hat=0.1)
+    out = backstepping_command(cfg, state, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, B0)       # e2 = 1
+    new = backstepping_update(cfg, state, out, T_S)
+    big_k = 0.1 * 3.0 * (out.vartheta_radps2 * T_S + 0.1 * T_S)                    # t_hit = 0
+    assert new.eta_hat == 0.1
+    assert new.gamma_hat == pytest.approx(0.1 / math.sqrt(1 - 2 * 0.01 * big_k),
+                                          abs=ROUNDING_TOL)
+
+
+def test_no_error_means_no_adaptation():
+    cfg = BacksteppingConfig()
+    state = BacksteppingState(eta_hat=0.3, gamma_hat=0.5)
+    out = backstepping_command(cfg, state, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2, B0)        # e2 = 0
+    assert out.e2_radps == 0.0 and out.fin_cmd_rad == 0.0
+    assert backstepping_update(cfg, state, out, T_S) == state
+    assert gamma_escape_time_s(0.5, 0.1, 3.0, 0.0, 0.4) == math.inf
+
+
+def test_python_face_is_the_kernels_with_the_compiled_parameters():
+    cfg = BacksteppingConfig(law='proof', projection=False, integrator='euler', c1=7.0)
+    p = compile_backstepping(cfg, T_S)
+    assert p == K.BacksteppingParams(7.0, 20.0, 3.0, 0.1, 0.1, K.LAW_PROOF, False, 0.01, 10.0,
+                                     5.0, K.UPDATE_EULER, T_S)
+    assert compile_backstepping(cfg, T_S) is p                   # cached per (config, T)
+    state = BacksteppingState(eta_hat=0.3, gamma_hat=0.5)
+    args = (0.05, 0.01, 0.003, 0.03, 0.05, 0.2, B0)
+    out = backstepping_command(cfg, state, *args)
+    assert out == K.backstepping_command(p, state, *args)
+    assert backstepping_update(cfg, state, out, T_S) == K.backstepping_update(p, state, out)
+    printed = compile_backstepping(BacksteppingConfig(), T_S)
+    assert (printed.law, printed.integrator, printed.projection) == (K.LAW_PRINTED,
+                                                                     K.UPDATE_EXACT, True)

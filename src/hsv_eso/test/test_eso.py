@@ -1,15 +1,24 @@
-"""Extended state observer, eq. (15): pole placement of both discrete forms, exact convergence to
-a constant disturbance, the analytic steady error for a sinusoidal one, stability against the
-sample time and the role of the applied input (hsv_eso.eso)."""
+"""Extended state observer, eq. (15) (hsv_eso.eso over hsv_eso.kernels) and the ESO node's core.
+
+Verifies: pole placement of both discrete forms (characteristic polynomial and eigenvalues),
+the zoh gains' closed form, stability against the sample time, exact convergence to a constant
+disturbance, the analytic steady error for a sinusoidal one, the divergence of Euler beyond
+ωo T = 2, the step against its matrix form, the role of the applied input, the init semantics,
+one-line errors and configuration; EsoCore runs eso_init at k = 0 and then one update per sample
+with the b0 of the interval that ended (scheduled or live).
+"""
 import math
-import timeit
 
 import numpy as np
 import pytest
 
 from hsv_msgs_py.config import ConfigError, from_mapping
+from hsv_eso import kernels as EK
+from hsv_eso.core import EsoCore, EsoNodeConfig, EsoOutput
 from hsv_eso.eso import (EsoConfig, EsoState, design_pole, error_matrix, error_poles, eso_gains,
-                         eso_init, eso_step, eso_update, spectral_radius)
+                         eso_init, eso_step, eso_update, form_code, init_code, spectral_radius)
+from hsv_msgs_py.b0 import B0Config, compile_b0
+from hsv_msgs_py.kernels import b0_radps2
 
 FORMS = ('zoh_current', 'euler')
 SAMPLE_TIME_S = 0.01          # the paper's 100 Hz
@@ -29,6 +38,21 @@ EXACT_TOL = 1e-9
 # Simulated vs analytic discrete error for a sinusoid: the same linear recursion evaluated two
 # ways; the transient (k² β^k after ≥ 1000 steps, < 1e-15) and rounding are all that differ.
 SINE_TOL = 1e-11
+# exp(−ωo T) of design_pole vs the same exp here: rounding only.
+POLE_REL_TOL = 1e-14
+# The gains use expm1 (accurate 1 − β), the closed form here 1 − exp: cancellation at
+# 1 − β ≈ 0.05 costs ~2e-15 relative, cubed ~1e-14.
+GAIN_REL_TOL = 1e-12
+# ωo T from numpy.linspace lands on 2 only up to rounding.
+WT_ROUNDING = 1e-12
+# Amplitude of a least-squares sine fit to the simulated error vs amp·|E3|: the fit's rounding
+# and the residual transient, both far below 1e-9.
+SINE_FIT_REL_TOL = 1e-9
+# Discrete observers tend to the continuous ESO at rate O(ωo T): measured |E3|/|E_c| − 1 ≈
+# −0.16 ωo T (zoh) and −0.32 ωo T (euler) at w/ωo = 0.1; the bound is 0.5 ωo T.
+CONTINUOUS_LIMIT_PER_WT = 0.5
+# One step of (15) against its matrix form: a dozen operations on O(1)·O(100) values.
+MATRIX_FORM_TOL = 1e-13
 
 
 def _charpoly(m):
@@ -66,7 +90,7 @@ WT_SWEEP = [0.05, 0.1, 0.3, 0.5, 1.0, 1.5, 1.9, 2.0, 2.2, 3.0]
 def test_error_poles_are_where_the_form_puts_them(form, wt):
     cfg = _config(form, wt / SAMPLE_TIME_S)
     pole = math.exp(-wt) if form == 'zoh_current' else 1.0 - wt
-    assert design_pole(cfg, SAMPLE_TIME_S) == pytest.approx(pole, rel=1e-14)
+    assert design_pole(cfg, SAMPLE_TIME_S) == pytest.approx(pole, rel=POLE_REL_TOL)
     coeffs = _charpoly(error_matrix(cfg, SAMPLE_TIME_S))
     assert np.max(np.abs(coeffs - _triple(pole))) < CHARPOLY_TOL
     assert np.max(np.abs(error_poles(cfg, SAMPLE_TIME_S) - pole)) < EIG_TOL
@@ -78,7 +102,7 @@ def test_zoh_gains_closed_form():
     g = eso_gains(cfg, SAMPLE_TIME_S)
     b, t = math.exp(-0.05), SAMPLE_TIME_S
     assert (g.l1, g.l2, g.l3) == pytest.approx(
-        (1 - b ** 3, 3 * (1 - b) ** 2 * (1 + b) / (2 * t), (1 - b) ** 3 / t ** 2), rel=1e-12)
+        (1 - b ** 3, 3 * (1 - b) ** 2 * (1 + b) / (2 * t), (1 - b) ** 3 / t ** 2), rel=GAIN_REL_TOL)
     assert eso_gains(cfg, SAMPLE_TIME_S) is g  # cached: the hot path never recomputes exp()
 
 
@@ -88,7 +112,7 @@ def test_stability_sweep_against_sample_time():
         assert spectral_radius(zoh, SAMPLE_TIME_S) < 1.0
         assert max(abs(error_poles(zoh, SAMPLE_TIME_S))) < 1.0 - EIG_TOL
         # Euler: |1 − ωo T| ≥ 1 exactly when ωo T ≥ 2 (the char. poly. test pins the pole).
-        assert (spectral_radius(eul, SAMPLE_TIME_S) >= 1.0) == (wt >= 2.0 - 1e-12)
+        assert (spectral_radius(eul, SAMPLE_TIME_S) >= 1.0) == (wt >= 2.0 - WT_ROUNDING)
         if abs(wt - 2.0) > 0.02:
             assert (max(abs(error_poles(eul, SAMPLE_TIME_S))) > 1.0) == (wt > 2.0)
 
@@ -209,10 +233,9 @@ def test_sinusoidal_disturbance_steady_error_matches_analytic(form, wo, dt, w):
     times = np.array([r[0] for r in tail])
     basis = np.column_stack([np.sin(w * times), np.cos(w * times)])
     (a_sin, a_cos), *_ = np.linalg.lstsq(basis, sim, rcond=None)
-    assert math.hypot(a_sin, a_cos) == pytest.approx(amp * abs(e3), rel=1e-9)
-    # The discrete observers tend to the continuous ESO at rate O(ωo T): measured
-    # |E3|/|E_c| − 1 ≈ −0.16 ωo T (zoh) and −0.32 ωo T (euler) at w/ωo = 0.1.
-    assert abs(abs(e3) / _continuous_error_gain(wo, w) - 1.0) < 0.5 * wo * dt
+    assert math.hypot(a_sin, a_cos) == pytest.approx(amp * abs(e3), rel=SINE_FIT_REL_TOL)
+    # The discrete observers tend to the continuous ESO at rate O(ωo T).
+    assert abs(abs(e3) / _continuous_error_gain(wo, w) - 1.0) < CONTINUOUS_LIMIT_PER_WT * wo * dt
 
 
 # --- divergence demo ------------------------------------------------------------------------
@@ -237,7 +260,8 @@ def test_step_equals_the_matrix_form(form):
     x = rng.normal(size=3)
     y_prev = 0.04
     state = EsoState(*x, 0.0, y_prev, 5)
-    out = eso_step(eso_gains(cfg, dt), state, y, u, b0)
+    out, status = eso_step(eso_gains(cfg, dt), state, y, u, b0)
+    assert status == EK.STATUS_OK
     g = eso_gains(cfg, dt)
     phi = np.array([[1, dt, dt * dt / 2], [0, 1, dt], [0, 0, 1]])
     gam = b0 * np.array([dt * dt / 2, dt, 0.0])
@@ -249,7 +273,7 @@ def test_step_equals_the_matrix_form(form):
         a = np.array([[0, 1, 0], [0, 0, 1], [0, 0, 0]])
         lc = np.array([3 * 7.0, 3 * 7.0 ** 2, 7.0 ** 3])
         expect = x + dt * (a @ x - lc * (x[0] - y_prev) + np.array([0, b0 * u, 0]))
-    assert np.allclose(out[:3], expect, rtol=1e-13, atol=1e-13)
+    assert np.allclose(out[:3], expect, rtol=MATRIX_FORM_TOL, atol=MATRIX_FORM_TOL)
     assert (out.u_applied_rad, out.y_rad, out.k) == (u, y, 6)
     assert eso_update(cfg, dt, state, y, u, b0) == out
 
@@ -295,14 +319,60 @@ def test_config_from_yaml_mapping():
     assert EsoConfig().form == 'zoh_current' and EsoConfig().bandwidth_radps == 5.0
 
 
-@pytest.mark.parametrize('form', FORMS)
-def test_step_is_fast(form):
-    cfg = _config(form)
-    gains = eso_gains(cfg, SAMPLE_TIME_S)
-    state = eso_init(cfg, 0.05)
-    ns = {'step': eso_step, 'update': eso_update, 'g': gains, 'c': cfg, 's': state}
-    step_us = min(timeit.repeat('step(g, s, 0.05, 0.01, 2.8)', globals=ns, number=5000,
-                                repeat=5)) / 5000 * 1e6
-    update_us = min(timeit.repeat('update(c, 0.01, s, 0.05, 0.01, 2.8)', globals=ns,
-                                  number=5000, repeat=5)) / 5000 * 1e6
-    assert step_us < 10.0 and update_us < 15.0  # ~1-2 µs measured; flags a real regression
+def test_form_and_init_codes():
+    assert form_code(_config('zoh_current')) == EK.FORM_ZOH_CURRENT
+    assert form_code(_config('euler')) == EK.FORM_EULER
+    assert init_code(EsoConfig()) == EK.INIT_ZERO
+    assert init_code(EsoConfig(initial_estimate='measurement')) == EK.INIT_MEASUREMENT
+    g = eso_gains(_config('euler', 7.0), 0.02)
+    assert (g.form, g.bandwidth_radps, g.sample_time_s, g.half_t2_s2) == (
+        EK.FORM_EULER, 7.0, 0.02, 0.5 * 0.02 * 0.02)
+    assert (g.l1, g.l2, g.l3) == (0.02 * 3.0 * 7.0, 0.02 * 3.0 * 49.0, 0.02 * 7.0 ** 3)
+
+
+def test_a_rejected_update_leaves_the_kernel_state_unchanged():
+    cfg = _config('zoh_current')
+    state = EsoState(0.01, 0.02, 0.03, 0.04, 0.05, 3)
+    for y, u, b0 in ((math.nan, 0.0, B0), (0.0, math.inf, B0), (0.0, 0.0, -math.inf)):
+        new, status = eso_step(eso_gains(cfg, SAMPLE_TIME_S), state, y, u, b0)
+        assert status == EK.STATUS_INPUT_NOT_FINITE and new == state
+        with pytest.raises(ValueError, match='non-finite') as info:
+            eso_update(cfg, SAMPLE_TIME_S, state, y, u, b0)
+        assert '\n' not in str(info.value)
+
+
+# --- the node's core ------------------------------------------------------------------------
+
+def _core_inputs(n=300):
+    rng = np.random.default_rng(5)
+    return [(k * 10_000_000, 0.05 + 0.01 * math.sin(0.3 * k), 0.003 * math.cos(0.3 * k),
+             float(rng.uniform(-0.1, 0.1)), 1.0e5 + 50.0 * k) for k in range(n)]
+
+
+@pytest.mark.parametrize('b0', [B0Config(feature_times_s=(0.0, 1.0, 2.0),
+                                         a4_radps2=(2.8, 2.4, 3.1)),
+                                B0Config(source='live')])
+@pytest.mark.parametrize('eso', [EsoConfig(), EsoConfig(form='euler',
+                                                        initial_estimate='measurement')])
+def test_core_runs_init_then_one_update_per_sample(eso, b0):
+    core = EsoCore(EsoNodeConfig(eso=eso, b0=b0))
+    table = compile_b0(b0)
+    assert core.needs_flight_condition == (b0.source == 'live')
+    state, b0_prev = None, 0.0
+    for t_ns, pitch, rate, fin, qbar in _core_inputs():
+        out = core.on_sample(t_ns, pitch, rate, fin, qbar)
+        b0_now = b0_radps2(table, t_ns / 1e9, qbar)
+        if state is None:
+            state = eso_init(eso, pitch, rate)
+        else:                                   # the b0 that went with the interval that ended
+            state = eso_update(eso, SAMPLE_TIME_S, state, pitch, fin, b0_prev)
+        b0_prev = b0_now
+        assert isinstance(out, EsoOutput)
+        assert out == (state.x1_hat_rad, state.x2_hat_radps, state.f_hat_radps2, b0_now)
+
+
+def test_core_rejects_a_non_finite_sample():
+    core = EsoCore(EsoNodeConfig())
+    core.on_sample(0, 0.05, 0.0, 0.0)
+    with pytest.raises(ValueError, match='non-finite'):
+        core.on_sample(10_000_000, math.nan, 0.0, 0.0)

@@ -1,13 +1,26 @@
-"""GA re-tuning of the ADRC gains: model discretisation, cost, determinism, shipped table."""
+"""GA re-tuning of the ADRC gains (hsv_controller.tuning over the compiled tuning kernels).
+
+Verifies: the state space of eqs. (4)-(6) and its exact ZOH discretisation; the cost's pieces
+(closed-form ITAE of no response, saturation time at the saturation edge, the discrete
+derivative stability limit, the diverged cost); the linear loop map against the loop itself;
+a whole population's costs in one call equal the one-by-one costs; determinism (same seed and
+budget, same result bit for bit, for tune_point and the CLI); the shipped tuned table: how it
+was made, its stored costs, its stability, that tune_table reproduces it from its stored models
+bit for bit and from the current design schedule to 1e-9, and that its models are the current
+schedule's.
+"""
+
+import math
 
 import numpy as np
 import pytest
 
 from hsv_controller.gains import load_gain_table, shipped_table_path
-from hsv_controller.tuning import (PAPER_FEATURE_TIMES_S, PitchModel, TuningConfig,
-                                   closed_loop_matrix, main, model_from_meta, plant_models, prepare,
-                                   spectral_radius, step_metrics, table_costs, tune_point,
-                                   tuning_cost, _loop_step)
+from hsv_controller.tuning import (DIVERGED_COST, PAPER_FEATURE_TIMES_S, PitchModel,
+                                   TuningConfig, closed_loop_matrix, main, model_from_meta,
+                                   plant_models, prepare, spectral_radius, step_metrics,
+                                   table_costs, tune_point, tune_table, tuning_cost,
+                                   tuning_costs, _loop_step)
 from hsv_eso.eso import EsoState
 from hsv_plant.linearize import linear_coefficients
 from hsv_plant.trim import trim
@@ -15,11 +28,21 @@ from hsv_plant.trim import trim
 T_S = 0.01
 ROUNDING_TOL = 1e-12          # a handful of float operations
 EXPM_TOL = 1e-12              # scipy expm of a 4x4 nilpotent-ish matrix: rounding only
+STATE_SPACE_TOL = 1e-15       # a few products and sums of O(1) coefficients
 # The stored costs are recomputed by the same float loop; a tolerance above pure rounding
 # lets harmless reorderings in hsv_eso pass, while a changed model or observer does not.
 STORED_COST_REL_TOL = 1e-6
 # Linear loop map checked against the float loop on a small (unsaturated) state.
 LINEARITY_REL_TOL = 1e-6
+LINEARITY_ABS_TOL = 1e-12
+# The design schedule (hsv_plant) moved by ~1e-10 relative with the kernels' rewrite (measured
+# a1..a6 of the shipped meta vs now: <= 2e-9 relative, on the tiny a5 at 150 s); the re-tuned
+# kp, kd then move in their last bits (measured 3.4e-11 kp, 1.2e-10 kd): 1e-9 relative.
+SCHEDULE_MOVE_REL_TOL = 1e-9
+SCHEDULE_MOVE_ABS_TOL = 1e-12
+# The shipped tuned gains: overshoot within the 5 % allowance plus 1 % slack, ITAE below 1 s².
+SHIPPED_OVERSHOOT_LIMIT = 0.05 + 0.01
+SHIPPED_ITAE_LIMIT_S2 = 1.0
 
 
 @pytest.fixture(scope='module')
@@ -43,8 +66,8 @@ def test_state_space_and_exact_zoh():
     a, b = PitchModel(a1=-0.1, a2=0.3, a4=2.8, a5=0.01, a6=0.04, a3=0.5, a7=0.2).state_space()
     theta_dot = np.array([0.04, 0, -0.03])
     assert np.allclose(a[1], np.array([0.3, -0.1, -0.3]) + 0.5 * (np.array([0, 1, 0])
-                                                                  - theta_dot), atol=1e-15)
-    assert np.allclose(b, [0, 2.8 - 0.5 * 0.2, 0.2], atol=1e-15)
+                                                                  - theta_dot), atol=STATE_SPACE_TOL)
+    assert np.allclose(b, [0, 2.8 - 0.5 * 0.2, 0.2], atol=STATE_SPACE_TOL)
 
 
 def test_itae_of_no_response_is_closed_form(design_model):
@@ -85,7 +108,7 @@ def test_closed_loop_matrix_matches_the_float_loop(design_model):
         z = a @ z
     got = np.array([x1, x2, x3, eso.x1_hat_rad, eso.x2_hat_radps, eso.f_hat_radps2, eso.y_rad,
                     u])
-    assert np.allclose(got, z, rtol=LINEARITY_REL_TOL, atol=1e-12)
+    assert np.allclose(got, z, rtol=LINEARITY_REL_TOL, atol=LINEARITY_ABS_TOL)
 
 
 def test_reproducible_with_small_budget(design_model):
@@ -142,8 +165,8 @@ def test_shipped_tuned_gains_are_stable(shipped):
         p = prepare(m)
         assert spectral_radius(p, kp, kd) < 1.0
         metrics = step_metrics(p, kp, kd)
-        assert not metrics.diverged and metrics.overshoot < 0.05 + 0.01
-        assert abs(metrics.itae_s2) < 1.0
+        assert not metrics.diverged and metrics.overshoot < SHIPPED_OVERSHOOT_LIMIT
+        assert abs(metrics.itae_s2) < SHIPPED_ITAE_LIMIT_S2
 
 
 def test_shipped_table_matches_current_plant_schedule(shipped):
@@ -153,5 +176,57 @@ def test_shipped_table_matches_current_plant_schedule(shipped):
     assert times == table.times_s
     for t, m_file, m_now in zip(table.times_s, models, now):
         for k in ('a1', 'a2', 'a4', 'a5', 'a6', 'a3', 'a7'):
-            assert getattr(m_file, k) == pytest.approx(getattr(m_now, k), rel=1e-9, abs=1e-12), \
+            assert getattr(m_file, k) == pytest.approx(
+                getattr(m_now, k), rel=SCHEDULE_MOVE_REL_TOL, abs=SCHEDULE_MOVE_ABS_TOL), \
                 f't = {t} s, {k}'
+
+
+def test_population_costs_equal_one_by_one_costs(design_model):
+    p = prepare(design_model)
+    rng = np.random.default_rng(4)
+    kp = np.concatenate([rng.uniform(1.0, 400.0, 40), [30.0, 0.0]])
+    kd = np.concatenate([rng.uniform(1.0, 150.0, 40), [210.0, 0.0]])
+    together = tuning_costs(p, kp, kd)
+    assert together.shape == kp.shape
+    assert together.tolist() == [tuning_cost(p, a, b) for a, b in zip(kp, kd)]
+    # the two appended gains: a saturated limit cycle (kd T > 2) and no response at all
+    cfg = TuningConfig()
+    m = step_metrics(p, kp[-1], kd[-1])
+    assert together[-1] == m.itae_s2 + cfg.overshoot_weight_s2 * 0.0 + m.saturation_s
+
+
+def test_a_diverged_response_costs_more_the_earlier_it_diverges(design_model):
+    p = prepare(design_model)
+    # Negative gains (outside the search box) push the pitch away: it leaves 100 steps.
+    early, late = step_metrics(p, -50.0, 1.0), step_metrics(p, 1.0, -20.0)
+    for kp, kd, m in ((-50.0, 1.0, early), (1.0, -20.0, late)):
+        assert m.diverged and 0 < m.diverged_at < p.n_steps
+        assert math.isinf(m.itae_s2) and math.isinf(m.overshoot)
+        cost = tuning_cost(p, kp, kd)
+        assert cost == DIVERGED_COST * (2.0 - m.diverged_at / p.n_steps)
+        assert DIVERGED_COST < cost < 2 * DIVERGED_COST
+    assert early.diverged_at < late.diverged_at
+    assert tuning_cost(p, -50.0, 1.0) > tuning_cost(p, 1.0, -20.0)
+
+
+def test_shipped_table_is_reproduced_from_its_models_bit_for_bit(shipped):
+    table, models = shipped
+    meta = table.meta
+    again, results = tune_table(table.times_s, models, seed=meta['seed'],
+                                maxiter=meta['maxiter'], popsize=meta['popsize'])
+    assert again.times_s == table.times_s
+    assert again.kp == table.kp and again.kd == table.kd
+    assert [r.nfev for r in results] == [pt['nfev'] for pt in meta['points']]
+
+
+def test_shipped_table_is_reproduced_from_the_current_schedule(shipped):
+    table, _ = shipped
+    meta = table.meta
+    times, models = plant_models()
+    again, _ = tune_table(times, models, seed=meta['seed'], maxiter=meta['maxiter'],
+                          popsize=meta['popsize'])
+    worst = max(abs(a / b - 1.0) for a, b in zip(again.kp + again.kd, table.kp + table.kd))
+    print(f'\nre-tuned on the current schedule vs shipped: largest relative difference '
+          f'{worst:.1e}')
+    assert again.kp == pytest.approx(table.kp, rel=SCHEDULE_MOVE_REL_TOL)
+    assert again.kd == pytest.approx(table.kd, rel=SCHEDULE_MOVE_REL_TOL)

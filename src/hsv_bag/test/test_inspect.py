@@ -1,4 +1,5 @@
-"""hsv-inspect: bag info, the run's scenario, --echo and --csv, and bag errors."""
+"""hsv-inspect: bag info (with its integrity check), the run's scenario, --echo and --csv, and
+one-line errors (exit 2, nothing printed) for every way a bag is found broken."""
 from __future__ import annotations
 
 import csv
@@ -8,32 +9,17 @@ import sys
 
 import numpy as np
 import pytest
-from broken_bags import broken_copy
 import yaml
+from conftest import ADRC_INTERNALS, SAMPLES
 
+from hsv_bag.inspect import EXIT_ERROR, format_ns, main
+from hsv_bag.rosbag2 import open_bag
+from hsv_bag.runbag import load_run
+from hsv_bag.testing import BROKEN_KINDS, broken_copy
 from hsv_msgs_py import topics as T
-from hsv_controller.core import ADRC_FIELDS
+from hsv_msgs_py.codecs import decode_joint_state
 
-from hsv_bringup.bag import iter_messages, load_run
-from hsv_bringup.inspect import EXIT_ERROR, bag_info, format_ns, main
-from hsv_bringup.offline import simulate
-from hsv_bringup.scenario import load_scenario
-
-DURATION_S = 2.0
-SAMPLES = 201
 N_TOPICS = len(T.RECORDED)
-
-
-@pytest.fixture(scope='module')
-def run_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp('inspect')
-    simulate(load_scenario('nominal', [f'duration_s={DURATION_S}']), 'adrc', d / 'bag')
-    return d
-
-
-@pytest.fixture(scope='module')
-def bag(run_dir):
-    return run_dir / 'bag'
 
 
 @pytest.fixture(scope='module')
@@ -48,28 +34,22 @@ def _run(argv, capsys):
 
 
 def test_info_is_what_ros2_bag_info_shows_plus_the_run(bag, run_dir, capsys):
-    info = bag_info(bag)
     (mcap,) = bag.glob('*.mcap')
-    assert info.files == [(mcap.name, mcap.stat().st_size)]
-    assert info.bag_size == mcap.stat().st_size + (bag / 'metadata.yaml').stat().st_size
-    assert (info.storage_id, info.start_ns, info.duration_ns) == ('mcap', 0, 2 * T.NS_PER_S)
-    assert info.message_count == N_TOPICS * SAMPLES
-    assert {t.name: (t.type_name, t.count) for t in info.topics} == {
-        t.name: (t.type_name, SAMPLES) for t in T.RECORDED}
-
     code, out, err = _run([run_dir], capsys)     # a run directory works too
     assert code == 0 and err == ''
-    for text in (f'Files:             {mcap.name} (', 'Storage id:        mcap',
-                 'Duration:          2.000000000 s', 'Start:             0.000000000 s (sim time)',
+    for text in (f'Files:             {mcap.name} (', 'Storage id:        mcap (chunks: 3',
+                 'ROS Distro:        jazzy', 'Duration:          2.000000000 s',
+                 'Start:             0.000000000 s (sim time)',
                  'End:               2.000000000 s (sim time)',
-                 f'Messages:          {N_TOPICS * SAMPLES}',
+                 f'Messages:          {N_TOPICS * SAMPLES}', 'Integrity:         every CRC',
                  'Run (custom_data hsv.run):', '  controller: adrc', '  source: offline',
                  'Scenario (custom_data hsv.scenario):', '  name: nominal',
                  '  duration_s: 2.0'):
         assert text in out, text
     for t in T.RECORDED:
-        line = next(x for x in out.splitlines() if f'Topic: {t.name} ' in x)
-        assert f'Type: {t.type_name} | Count: {SAMPLES} | Serialization Format: cdr' in line
+        line = next(x for x in out.splitlines() if f'Topic: {T.fully_qualified(t.name)} ' in x)
+        assert (f'Type: {t.type_name} | Count: {SAMPLES} | Serialization Format: cdr | QoS: '
+                'reliable/keep_all/volatile') in line
 
 
 def test_echo_prints_yaml_documents_with_stamps(bag, capsys):
@@ -77,15 +57,16 @@ def test_echo_prints_yaml_documents_with_stamps(bag, capsys):
     assert code == 0
     docs = list(yaml.safe_load_all(out))
     assert len(docs) == 2
-    assert '--- # hsv/measured #1  stamp 0.010000000 s' in out
-    recorded = [m for _t, _n, m in iter_messages(bag, (T.MEASURED.name,))][:2]
-    for doc, msg in zip(docs, recorded):
-        assert doc['header']['stamp'] == {'sec': msg.header.stamp.sec,
-                                          'nanosec': msg.header.stamp.nanosec}
-        assert doc['name'] == ['pitch', 'elevator']
+    assert '--- # /hsv/measured #1  stamp 0.010000000 s' in out
+    recorded = [decode_joint_state(raw) for _t, _n, raw in
+                 open_bag(bag).iter_raw(['/hsv/measured'])][:2]
+    for doc, (t_ns, names, pos, vel, _eff) in zip(docs, recorded):
+        assert doc['header']['stamp'] == {'sec': t_ns // T.NS_PER_S,
+                                          'nanosec': t_ns % T.NS_PER_S}
+        assert doc['name'] == names == ['pitch', 'elevator']
         # repr floats: the printed values read back exactly
-        assert doc['position'] == msg.position.tolist()
-        assert doc['velocity'] == msg.velocity.tolist()
+        assert doc['position'] == list(pos)
+        assert doc['velocity'] == list(vel)
     assert '#   pitch     position ' in out
 
 
@@ -94,7 +75,7 @@ def test_echo_of_an_unknown_topic_lists_the_topics(bag, capsys):
     assert code == EXIT_ERROR and out == ''
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "topic 'hsv/nope' is not in" in lines[0]
-    assert all(t.name in lines[0] for t in T.RECORDED)
+    assert all(T.fully_qualified(t.name) in lines[0] for t in T.RECORDED)
 
 
 def _read_csv(path):
@@ -109,8 +90,8 @@ def _read_csv(path):
     ('hsv/reference', ['phi_r_rad', 'phi_r_dot_radps', 'phi_r_ddot_radps2']),
     ('hsv/true_state', list(T.TRUE_STATE_FIELDS)),
     ('hsv/eso/estimate', list(T.ESTIMATE_FIELDS)),
-    ('hsv/controller/internals', list(ADRC_FIELDS)),
-    ('/clock', ['clock_s']),
+    ('hsv/controller/internals', list(ADRC_INTERNALS)),
+    ('/clock', []),
 ])
 def test_csv_columns(bag, tmp_path, capsys, topic, columns):
     out = tmp_path / 'x.csv'
@@ -152,19 +133,22 @@ def _broken(kind, bag, tmp_path):
     return broken_copy(kind, bag, tmp_path / kind)
 
 
-@pytest.mark.parametrize('kind', ['truncated', 'no_metadata', 'garbage'])
-@pytest.mark.parametrize('mode', [[], ['--echo', 'hsv/measured'], ['--csv', 'hsv/measured']])
-def test_broken_bag_is_one_line_error_exit_2(bag, tmp_path, capsys, kind, mode):
-    path, needle = _broken(kind, bag, tmp_path)
+@pytest.mark.parametrize('kind', sorted(BROKEN_KINDS))
+@pytest.mark.parametrize('mode', [[], ['--echo', 'hsv/true_state'],
+                                  ['--csv', 'hsv/true_state', '--out', 'f.csv']])
+def test_broken_bag_is_one_line_error_exit_2(plain_bag, tmp_path, capsys, kind, mode):
+    path, needle = broken_copy(kind, plain_bag, tmp_path / kind)
+    mode = [str(tmp_path / m) if m == 'f.csv' else m for m in mode]
     code, out, err = _run([path, *mode], capsys)
     lines = err.strip().splitlines()
     assert code == EXIT_ERROR and out == ''
     assert len(lines) == 1 and lines[0].startswith('hsv-inspect: error: ') and needle in lines[0]
+    assert not (tmp_path / 'f.csv').exists()        # a partial read writes nothing
 
 
 def test_broken_bag_in_a_process_has_no_traceback(bag, tmp_path):
     path, _ = _broken('truncated', bag, tmp_path)
-    proc = subprocess.run([sys.executable, '-m', 'hsv_bringup.inspect', str(path)],
+    proc = subprocess.run([sys.executable, '-m', 'hsv_bag.inspect', str(path)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == EXIT_ERROR
     assert 'Traceback' not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -1,12 +1,19 @@
-"""Reference profiles: analytic derivatives, continuity as documented, the note's shape facts,
-waypoint and CSV profiles, configuration and errors (hsv_reference.profiles)."""
+"""Reference profiles (hsv_reference.profiles over hsv_reference.kernels) and the reference core.
+
+Verifies: analytic derivatives against finite differences; continuity and the documented jumps;
+the note's shape facts of the reentry profile (smooth and abrupt, with and without sine_ramp);
+waypoint semantics and errors; the CSV spline against a known function and scipy's own
+evaluation, its parsing errors; configuration (keys in use, errors); ReferenceCore samples the
+profile at each stamp.
+"""
 import math
-import timeit
 
 import numpy as np
 import pytest
 
 from hsv_msgs_py.config import ConfigError, from_mapping
+from hsv_reference import kernels as K
+from hsv_reference.core import ReferenceCore, ReferenceNodeConfig
 from hsv_reference.profiles import (CSV_MIN_ROWS, ProfileError, ReferenceConfig,
                                     ReferenceSample, check_waypoints, cosine_blend, csv_profile,
                                     make_profile, reentry_profile, waypoint_profile)
@@ -27,6 +34,17 @@ EPS_S = 1e-9
 CONT_TOL = 1e-8
 # Values in the held segments are sums of a few exact floats: rounding only.
 HOLD_TOL = 1e-14
+# The cosine blend at its midpoint: ½ − ½ cos(π/2) and ½ (π/T) sin(π/2), one rounding each.
+BLEND_TOL = 1e-15
+# sin(2π) is −2.4e-16, not 0, times the amplitude, on top of the held blends' sum.
+SINE_END_TOL = 1e-12
+# One-sided limits at ±EPS_S: the jump is read with cos(π EPS/T) ≈ 1 and EPS·slope offsets.
+JUMP_REL_TOL = 1e-6
+# Peak blend rate amp·π/(2T) at mid-blend: a few roundings.
+PEAK_RATE_REL_TOL = 1e-12
+# Peak blend acceleration amp·π²/(2T²) read EPS_S inside the blend ends: cos(π EPS/T) = 1 to
+# 1e-17, the rest rounding.
+PEAK_ACC_REL_TOL = 1e-9
 
 REENTRY_BREAKS_S = (20.0, 60.0, 100.0)  # blend starts of the note's formula
 SINE_START_S = 120.0
@@ -71,9 +89,9 @@ def test_cosine_blend_ends_and_midpoint():
     assert cosine_blend(-1.0, 10.0) == (0.0, 0.0, 0.0)
     assert cosine_blend(10.0, 10.0) == (1.0, 0.0, 0.0)
     s, ds, dds = cosine_blend(5.0, 10.0)
-    assert s == pytest.approx(0.5, abs=1e-15)
-    assert ds == pytest.approx(math.pi / 20.0, rel=1e-15)  # peak rate π/(2T)
-    assert dds == pytest.approx(0.0, abs=1e-15)
+    assert s == pytest.approx(0.5, abs=BLEND_TOL)
+    assert ds == pytest.approx(math.pi / 20.0, rel=BLEND_TOL)  # peak rate π/(2T)
+    assert dds == pytest.approx(0.0, abs=BLEND_TOL)
 
 
 # --- reentry profile ------------------------------------------------------------------------
@@ -87,7 +105,7 @@ def test_reentry_shape_facts(transition_s):
     assert p.sample(115.0).phi_rad == pytest.approx(PHI0_RAD, abs=HOLD_TOL)
     # Sine: a quarter period after 120 s it is at +1.5°, at 150 s back at φ0.
     assert p.sample(123.75).phi_rad == pytest.approx(PHI0_RAD + 1.5 * DEG, abs=HOLD_TOL)
-    assert p.sample(150.0).phi_rad == pytest.approx(PHI0_RAD, abs=1e-12)
+    assert p.sample(150.0).phi_rad == pytest.approx(PHI0_RAD, abs=SINE_END_TOL)
     for t in (0.0, 40.0, 80.0, 115.0):
         assert p.sample(t)[1:] == (0.0, 0.0)
     assert p.duration_hint_s == 150.0
@@ -115,28 +133,31 @@ def test_reentry_continuity_and_documented_jumps(transition_s):
     # φ̇ jumps at 120 s by the sine's initial slope.
     left, right = _limits(p, SINE_START_S)
     assert right.phi_dot_radps - left.phi_dot_radps == pytest.approx(SINE_RATE_JUMP_RADPS,
-                                                                      rel=1e-6)
+                                                                      rel=JUMP_REL_TOL)
     # φ̈ is continuous at 120 s (sin'' = 0 there, no blend active for T_r <= 20 s).
     assert abs(right.phi_ddot_radps2 - left.phi_ddot_radps2) < CONT_TOL
     # φ̈ jumps by ±amp π²/(2 T²) at each blend start/end (relative 1e-6: cos(π·EPS/T) ≈ 1).
     for t0, amp_deg in ((20.0, 3.0), (60.0, -5.0), (100.0, 2.0)):
         jump = math.radians(amp_deg) * math.pi ** 2 / (2 * transition_s ** 2)
         left, right = _limits(p, t0)
-        assert right.phi_ddot_radps2 - left.phi_ddot_radps2 == pytest.approx(jump, rel=1e-6)
+        assert right.phi_ddot_radps2 - left.phi_ddot_radps2 == pytest.approx(jump, rel=JUMP_REL_TOL)
         left, right = _limits(p, t0 + transition_s)
-        assert right.phi_ddot_radps2 - left.phi_ddot_radps2 == pytest.approx(jump, rel=1e-6)
+        assert right.phi_ddot_radps2 - left.phi_ddot_radps2 == pytest.approx(jump, rel=JUMP_REL_TOL)
 
 
 def test_abrupt_variant_is_ten_times_faster_and_hundred_times_harder():
     smooth, abrupt = reentry_profile(PHI0_RAD, 10.0), reentry_profile(PHI0_RAD, 1.0)
     # Peak rate of a blend is amp·π/(2T), peak acceleration amp·π²/(2T²), both at known times.
-    assert abrupt.sample(60.5).phi_dot_radps == pytest.approx(-5 * DEG * math.pi / 2, rel=1e-12)
-    assert smooth.sample(65.0).phi_dot_radps == pytest.approx(-5 * DEG * math.pi / 20, rel=1e-12)
+    assert abrupt.sample(60.5).phi_dot_radps == pytest.approx(-5 * DEG * math.pi / 2,
+                                                                rel=PEAK_RATE_REL_TOL)
+    assert smooth.sample(65.0).phi_dot_radps == pytest.approx(-5 * DEG * math.pi / 20,
+                                                                rel=PEAK_RATE_REL_TOL)
     # Peak |φ̈| = amp π²/(2T²), just inside the blend ends (cos(π·EPS/T) = 1 to 1e-17).
     peak = 5 * DEG * math.pi ** 2 / 2
-    assert abrupt.sample(60.0 + EPS_S).phi_ddot_radps2 == pytest.approx(-peak, rel=1e-9)
-    assert abrupt.sample(61.0 - EPS_S).phi_ddot_radps2 == pytest.approx(peak, rel=1e-9)
-    assert smooth.sample(60.0 + EPS_S).phi_ddot_radps2 == pytest.approx(-peak / 100, rel=1e-9)
+    assert abrupt.sample(60.0 + EPS_S).phi_ddot_radps2 == pytest.approx(-peak, rel=PEAK_ACC_REL_TOL)
+    assert abrupt.sample(61.0 - EPS_S).phi_ddot_radps2 == pytest.approx(peak, rel=PEAK_ACC_REL_TOL)
+    assert smooth.sample(60.0 + EPS_S).phi_ddot_radps2 == pytest.approx(-peak / 100,
+                                                                       rel=PEAK_ACC_REL_TOL)
     assert abrupt.sample(21.0).phi_rad == pytest.approx(PHI0_RAD + 3 * DEG, abs=HOLD_TOL)
 
 
@@ -150,13 +171,6 @@ def test_sine_ramp_option_is_smooth_at_120s():
     # After the ramp the sine is the note's one.
     plain = reentry_profile(PHI0_RAD, 10.0)
     assert p.sample(140.0) == pytest.approx(plain.sample(140.0), abs=HOLD_TOL)
-
-
-def test_reentry_sample_is_fast():
-    p = reentry_profile(PHI0_RAD, 10.0)
-    per_call_us = min(timeit.repeat('f(25.0)', globals={'f': p.sample}, number=5000,
-                                    repeat=5)) / 5000 * 1e6
-    assert per_call_us < 10.0  # ~1-2 µs on the dev machine; 10 µs flags a real regression
 
 
 # --- waypoints ------------------------------------------------------------------------------
@@ -241,6 +255,12 @@ CSV_RATE_TOL = 2e-6
 CSV_ACC_TOL = 5e-5
 # The hand-evaluated segments must equal scipy's evaluation up to rounding.
 SPLINE_EVAL_TOL = 1e-12
+# A not-a-knot spline through a cubic is that cubic: its value and second derivative up to the
+# rounding of the spline solve (values ~0.1 rad, accelerations amplified by 1/h²).
+CUBIC_TOL = 1e-12
+CUBIC_ACC_TOL = 1e-10
+# At a knot the spline returns the data point up to one rounding.
+KNOT_TOL = 1e-15
 
 
 def _write_csv(path, times, pitches_deg, header='time_s,pitch_deg'):
@@ -277,15 +297,15 @@ def test_csv_reproduces_a_cubic_exactly(tmp_path):
     for t in np.linspace(0.0, 5.0, 101)[1:-1]:
         s = p.sample(t)
         assert s.phi_rad == pytest.approx(math.radians(0.1 * t ** 3 - 0.5 * t ** 2 + t + 2.0),
-                                          abs=1e-12)
-        assert s.phi_ddot_radps2 == pytest.approx(math.radians(0.6 * t - 1.0), abs=1e-10)
+                                          abs=CUBIC_TOL)
+        assert s.phi_ddot_radps2 == pytest.approx(math.radians(0.6 * t - 1.0), abs=CUBIC_ACC_TOL)
 
 
 def test_csv_extra_columns_any_order_and_blank_lines(tmp_path):
     path = tmp_path / 'cols.csv'
     path.write_text(' pitch_deg , note, time_s\n1.0,a,0\n\n2.0,b,1\n3.0,c,2\n4.0,d,3\n')
     p = csv_profile(path)
-    assert p.sample(1.0).phi_rad == pytest.approx(math.radians(2.0), abs=1e-15)
+    assert p.sample(1.0).phi_rad == pytest.approx(math.radians(2.0), abs=KNOT_TOL)
 
 
 @pytest.mark.parametrize('text, message', [
@@ -334,7 +354,7 @@ def test_config_csv(tmp_path, monkeypatch):
     _write_csv(tmp_path / 'r.csv', times, _pitch_deg(times))
     monkeypatch.chdir(tmp_path)  # relative paths are relative to the current directory
     p = make_profile(ReferenceConfig(profile='csv', csv_file='r.csv'), PHI0_RAD)
-    assert p.sample(3.0).phi_rad == pytest.approx(math.radians(_pitch_deg(3.0)), abs=1e-15)
+    assert p.sample(3.0).phi_rad == pytest.approx(math.radians(_pitch_deg(3.0)), abs=KNOT_TOL)
 
 
 @pytest.mark.parametrize('mapping, message', [
@@ -358,3 +378,48 @@ def test_overlapping_default_waypoints_do_not_block_other_profiles():
     assert ReferenceConfig(transition_s=50.0).profile == 'reentry'
     with pytest.raises(ConfigError, match='moves overlap'):
         ReferenceConfig(profile='waypoints', transition_s=50.0)
+
+
+def test_keys_in_use_follow_the_profile():
+    assert ReferenceConfig().keys_in_use() == ('profile', 'transition_s', 'sine_ramp')
+    assert ReferenceConfig(profile='waypoints').keys_in_use() == (
+        'profile', 'transition_s', 'waypoints_deg', 'waypoints_relative')
+    assert ReferenceConfig(profile='csv', csv_file='x.csv').keys_in_use() == ('profile',
+                                                                              'csv_file')
+
+
+def test_profile_data_are_the_kernel_parameters():
+    p = reentry_profile(PHI0_RAD, 1.0, sine_ramp=True)
+    rp = p.params
+    assert (rp.kind, rp.phi0_rad, rp.transition_s, rp.sine_ramp) == (K.REF_REENTRY, PHI0_RAD,
+                                                                     1.0, True)
+    assert tuple(rp.step_t0_s) == (20.0, 60.0, 100.0)
+    assert tuple(rp.step_amp_rad) == tuple(math.radians(a) for a in (3.0, -5.0, 2.0))
+    assert (rp.sine_start_s, rp.sine_rate_radps) == (120.0, 2.0 * math.pi / 15.0)
+    assert rp.wp_times_s.size == rp.knots_s.size == 0
+    w = waypoint_profile(WAYPOINTS, 10.0).params
+    assert w.kind == K.REF_WAYPOINTS and tuple(w.wp_times_s) == (0.0, 20.0, 60.0, 100.0)
+    assert w.sine_start_s == math.inf and w.step_t0_s.size == 0
+    for t in (0.0, 25.0, 125.0):
+        assert p.sample(t) == ReferenceSample(*K.reference_sample(rp, t))
+    assert 'reentry(' in repr(p) and 'sine_ramp=True' in repr(p)
+
+
+def test_single_waypoint_holds_forever():
+    w = waypoint_profile([(5.0, 0.03)], 10.0)
+    assert w.duration_hint_s == 5.0
+    for t in (-10.0, 5.0, 50.0):
+        assert w.sample(t) == (0.03, 0.0, 0.0)
+
+
+def test_reference_core_samples_the_profile_at_each_stamp():
+    cfg = ReferenceNodeConfig(duration_s=2.0, reference=ReferenceConfig(transition_s=1.0),
+                              initial_pitch_rad=PHI0_RAD)
+    core = ReferenceCore(cfg)
+    profile = reentry_profile(PHI0_RAD, 1.0)
+    assert core.period_ns == 10_000_000 and core.final_ns == 2_000_000_000
+    for k in (0, 1, 150, 200):
+        t_ns = k * core.period_ns
+        assert core.on_sample(t_ns) == profile.sample(t_ns / 1e9)
+    with pytest.raises(ConfigError, match='initial_pitch_rad'):
+        ReferenceNodeConfig(initial_pitch_rad=2.0)

@@ -10,8 +10,9 @@ import sys
 import numpy as np
 import pytest
 
-from hsv_bringup.bag import iter_raw, load_run
-from hsv_bringup.offline import simulate
+from hsv_bag.rosbag2 import open_bag
+from hsv_bag.runbag import load_run
+from hsv_bringup.offline import LoopFailure, simulate
 from hsv_bringup.results import metrics_of
 from hsv_bringup.scenario import load_scenario
 
@@ -87,8 +88,8 @@ def test_bit_identical_across_runs(tmp_path):
                                     'plant.noise_seed=7'])
     for name in ('a', 'b'):
         simulate(s, 'backstepping', tmp_path / name)
-    a = list(iter_raw(tmp_path / 'a'))
-    b = list(iter_raw(tmp_path / 'b'))
+    a = list(open_bag(tmp_path / 'a').iter_raw())
+    b = list(open_bag(tmp_path / 'b').iter_raw())
     assert len(a) == len(b) == 7 * 1001
     assert a == b   # same topics, same stamps, same bytes (our codecs zero the padding)
 
@@ -120,3 +121,35 @@ def test_cli_bad_input_one_line_error(tmp_path, args, expected):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and expected in lines[0], proc.stderr
+
+
+def test_a_run_leaving_the_fit_box_says_so_everywhere(tmp_path):
+    """--set plant.disturbance_amplitude_nm=3e7 drives alpha past 8 deg within 2 s: the run is
+    marked outside the model's validity in its metrics, bag and console."""
+    proc = subprocess.run([sys.executable, '-m', 'hsv_bringup.offline', '--scenario',
+                           'nominal', '--duration', '5', '--set',
+                           'plant.disturbance_amplitude_nm=3e7', '--out', str(tmp_path / 'r'),
+                           '--quiet'], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert 'warning: left the winged-cone fit box: alpha from t = ' in proc.stderr
+    assert 'OUTSIDE the winged-cone fit box' in proc.stdout and ' † |' in proc.stdout
+    metrics = __import__('json').loads((tmp_path / 'r' / 'metrics.json').read_text())
+    assert metrics['metrics']['outside_fit_box'][0].startswith('alpha from t = ')
+    run = load_run(tmp_path / 'r' / 'bag')
+    info = __import__('yaml').safe_load(run.custom_data['hsv.run'])
+    assert info['outside_fit_box'] == metrics['metrics']['outside_fit_box']
+    assert not metrics_of(run).valid
+
+
+def test_a_run_that_leaves_the_model_stops_with_its_bag_readable(tmp_path):
+    """A 60° dive leaves the atmosphere table at t = 10.02 s: the run stops there with a
+    one-line error, and its bag holds every complete sample (the design stays level)."""
+    s = load_scenario('nominal', ['initial.flight_path_deg=-60', 'initial.trim=false',
+                                  'initial.alpha_deg=3', 'design.flight_path_deg=0'])
+    with pytest.raises(LoopFailure) as err:
+        simulate(s, 'adrc', tmp_path / 'bag')
+    text = str(err.value)
+    assert '\n' not in text and 'left the US Standard Atmosphere 1976 table' in text
+    assert 'stopped after t = 10.02 s' in text and 'bag closed up to t = 10.02 s' in text
+    run = load_run(tmp_path / 'bag')
+    assert len(run.t_s) == 1003 and run.t_s[-1] == pytest.approx(10.02)

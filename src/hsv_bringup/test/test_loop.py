@@ -1,0 +1,222 @@
+"""The compiled closed loop, the batch engine and the metrics kernel.
+
+Verifies: the loop kernels equal their plain-Python ``.py_func``; the compiled loop gives, bit
+for bit, what the nodes' cores give sample by sample (the node graph runs those cores); the
+trace's columns are the contract's fields; the batch engine's metrics equal the offline
+runner's exactly, whatever the number of threads and the order of the runs; the metrics of a
+run read back from its bag equal the ones accumulated in the loop; the report of an offline run
+is computed from its arrays.
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import pytest
+
+from hsv_bag.runbag import load_run
+from hsv_bringup import loop as L
+from hsv_bringup.metrics import (MetricsAcc, metrics_accumulate, metrics_from_acc,
+                                 metrics_init, metrics_of_arrays, metrics_values)
+from hsv_bringup.offline import run_data, run_trace, write_bag
+from hsv_bringup.results import metrics_of
+from hsv_bringup.scenario import load_scenario, node_configs
+from hsv_controller.core import ControllerCore
+from hsv_eso.core import EsoCore
+from hsv_msgs_py import topics as T
+from hsv_plant.core import PlantCore
+from hsv_plant.vehicle import FIT_BOX
+from hsv_reference.core import ReferenceCore
+
+PY_FUNC_TOL = 1e-12       # the project's bound for compiled vs plain Python (we see 0.0)
+DURATION_S = 20.0         # long enough to cross the first reference blend (t = 20 s)
+
+
+def _same(a, b) -> bool:
+    """Equal field by field as floats, NaN equal to NaN (the accumulators start with NaN)."""
+    return str([float(x) for x in a]) == str([float(x) for x in b])
+
+
+def _lp(name='disturbed', controller='backstepping', extra=()):
+    s = load_scenario(name, [f'duration_s={DURATION_S}', *extra])
+    c = node_configs(s, controller)
+    return s, c, L.compile_loop(c.plant, c.reference, c.eso, c.controller, c.trim_point)
+
+
+def _trace(lp, k_stop=None):
+    tr = np.zeros((lp.final_step + 1, L.N_TRACE))
+    ls, st = L.run_loop(lp, L.loop_init(lp), lp.final_step if k_stop is None else k_stop, tr,
+                        np.zeros(0), 1)
+    return ls, st, tr
+
+
+@pytest.mark.parametrize('controller', ['backstepping', 'adrc'])
+def test_loop_step_equals_its_py_func(controller):
+    _s, _c, lp = _lp(controller=controller, extra=['plant.pitch_noise_std_deg=0.01'])
+    ls_c = ls_p = L.loop_init(lp)
+    tr_c = np.zeros((lp.final_step + 1, L.N_TRACE))
+    tr_p = np.zeros_like(tr_c)
+    for _ in range(300):
+        ls_c, st_c = L.loop_step(lp, ls_c, tr_c, np.zeros(0), 1)
+        ls_p, st_p = L.loop_step.py_func(lp, ls_p, tr_p, np.zeros(0), 1)
+        assert st_c == st_p == 0
+    assert np.allclose(tr_c, tr_p, rtol=0.0, atol=PY_FUNC_TOL, equal_nan=True)
+    assert np.array_equal(tr_c, tr_p, equal_nan=True)          # in fact bit for bit
+    assert ls_c.plant == ls_p.plant and _same(ls_c.acc, ls_p.acc)
+
+
+@pytest.mark.parametrize('controller', ['backstepping', 'adrc'])
+@pytest.mark.parametrize('extra', [(), ('plant.actuator_rate_limit_degps=20',),
+                                   ('design.b0_source=live', 'eso.form=euler'),
+                                   ('plant.pitch_noise_std_deg=0.02',
+                                    'plant.rate_noise_std_degps=0.05', 'plant.noise_seed=4')])
+def test_compiled_loop_equals_the_nodes_cores_sample_by_sample(controller, extra):
+    """What the node graph computes (one core per node, called from Python) is, bit for bit,
+    what the compiled loop computes: the graph's bag equals the offline bag."""
+    _s, c, lp = _lp(controller=controller, extra=extra)
+    _ls, st, tr = _trace(lp)
+    assert st == 0
+    plant, ref, eso, ctrl = (PlantCore(c.plant), ReferenceCore(c.reference), EsoCore(c.eso),
+                             ControllerCore(c.controller))
+    for k in range(lp.final_step + 1):
+        t_ns = k * lp.sample_time_ns
+        s = plant.outputs()
+        r = ref.on_sample(t_ns)
+        e = eso.on_sample(t_ns, s.pitch_measured_rad, s.pitch_rate_measured_radps,
+                          s.fin_applied_rad, s.dynamic_pressure_pa)
+        out = ctrl.on_sample(t_ns, *r, s.pitch_measured_rad, s.pitch_rate_measured_radps, *e)
+        row = tr[k]
+        assert tuple(row[L.TR_TRUE:L.TR_TRUE + 13]) == tuple(getattr(s, f)
+                                                             for f in T.TRUE_STATE_FIELDS)
+        assert tuple(row[L.TR_REFERENCE:L.TR_REFERENCE + 3]) == tuple(r)
+        assert tuple(row[L.TR_ESTIMATE:L.TR_ESTIMATE + 4]) == tuple(e)
+        assert row[L.TR_FIN_CMD] == out.fin_cmd_rad
+        assert tuple(row[L.TR_INTERNALS:L.TR_INTERNALS + len(out.internals)]) == out.internals
+        if k < lp.final_step:
+            plant.apply(out.fin_cmd_rad)
+
+
+def test_trace_columns_are_the_contracts_fields():
+    assert L.TRUE_STATE_COLUMNS == T.TRUE_STATE_FIELDS
+    assert L.ESTIMATE_COLUMNS == T.ESTIMATE_FIELDS
+    assert len(L.TRACE_COLUMNS) == L.N_TRACE
+
+
+def test_segments_give_the_same_run_as_one_call():
+    _s, _c, lp = _lp()
+    _ls, _st, whole = _trace(lp)
+    tr = np.zeros_like(whole)
+    ls = L.loop_init(lp)
+    while ls.next_k <= lp.final_step:
+        ls, st = L.run_loop(lp, ls, ls.next_k + 333, tr, np.zeros(0), 1)
+        assert st == 0
+    assert np.array_equal(tr, whole)
+
+
+def test_metrics_accumulated_in_the_loop_equal_the_metrics_of_the_bag(tmp_path):
+    s = load_scenario('disturbed', [f'duration_s={DURATION_S}'])
+    run = run_trace(s, 'adrc')
+    write_bag(run, tmp_path / 'bag')
+    assert metrics_of(load_run(tmp_path / 'bag')) == run.metrics       # exactly
+    assert metrics_of(run_data(run)) == run.metrics                     # the report's arrays
+
+
+def test_metrics_kernels_equal_their_py_func():
+    rng = np.random.default_rng(3)
+    n = 500
+    t = np.arange(n) * 0.01
+    cols = [rng.standard_normal(n) * s for s in (0.01, 0.01, 0.3, 0.1, 0.1)]
+    alpha = rng.uniform(-0.1, 0.2, n)
+    mach = rng.uniform(11.0, 18.0, n)
+    h = rng.uniform(27e3, 43e3, n)
+    limit = 0.2
+    a = metrics_of_arrays(t, *cols, limit, alpha, mach, h, FIT_BOX)
+    b = metrics_of_arrays.py_func(t, *cols, limit, alpha, mach, h, FIT_BOX)
+    assert _same(a, b)
+    assert metrics_values(a, 0.01) == metrics_values.py_func(a, 0.01)
+    acc = metrics_init()
+    acc_p = metrics_init.py_func()
+    assert _same(acc, acc_p)
+    for k in (0, 1, 2):
+        acc = metrics_accumulate(acc, t[k], cols[0][k], cols[1][k], 0.3, math.nan, 0.0, limit,
+                                 alpha[k], mach[k], h[k], FIT_BOX)
+        acc_p = metrics_accumulate.py_func(acc_p, t[k], cols[0][k], cols[1][k], 0.3, math.nan,
+                                           0.0, limit, alpha[k], mach[k], h[k], FIT_BOX)
+    assert _same(acc, acc_p)
+    assert a.box_mask == 7 and not math.isnan(a.t_alpha_s)
+    assert acc.saturated == 3                  # |0.3| beyond the 0.2 limit
+
+
+def test_metric_definitions_by_hand():
+    """The sums of docs/metrics.md on a tiny run: e = (1°, −2°, 3°), fin = (0, 1°, 1°)."""
+    d = math.radians
+    t = np.array([0.0, 0.1, 0.2])
+    e = np.array([d(1.0), d(-2.0), d(3.0)])
+    fin = np.array([0.0, d(1.0), d(1.0)])
+    acc = metrics_of_arrays(t, e, np.zeros(3), fin, np.array([0.1, 0.1, 0.1]),
+                            np.zeros(3), d(1.0), np.zeros(3), np.full(3, 15.0),
+                            np.full(3, 33e3), FIT_BOX)
+    m = metrics_from_acc(acc, 0.1)
+    assert m.rms_err_deg == pytest.approx(math.sqrt(14 / 3), rel=1e-14)
+    assert m.max_err_deg == pytest.approx(3.0, rel=1e-14)
+    assert m.iae_deg_s == pytest.approx(0.6, rel=1e-14)
+    assert m.ise_deg2_s == pytest.approx(1.4, rel=1e-14)
+    assert m.itae_deg_s2 == pytest.approx((0.1 * 2 + 0.2 * 3) * 0.1, rel=1e-14)
+    assert m.energy_deg2_s == pytest.approx(0.2, rel=1e-14)
+    assert m.fin_tv_deg == pytest.approx(1.0, rel=1e-14)
+    assert m.sat_duty == pytest.approx(2 / 3, rel=1e-14)
+    assert m.fhat_err_rms == pytest.approx(0.1, rel=1e-14)
+    assert m.outside_fit_box == () and not m.failed and m.samples == 3
+
+
+def _batch_list(lps):
+    from numba.typed import List
+    out = List()
+    for lp in lps:
+        out.append(lp)
+    return out
+
+
+def test_batch_metrics_equal_the_offline_runners_exactly():
+    runs = []
+    for m, j, ctrl in ((0.8, 1.2, 'backstepping'), (1.2, 0.8, 'backstepping'),
+                       (1.0, 1.0, 'backstepping')):
+        s = load_scenario('disturbed', [f'duration_s={DURATION_S}', f'plant.mass_scale={m}',
+                                        f'plant.inertia_scale={j}'])
+        c = node_configs(s, ctrl)
+        runs.append((run_trace(s, ctrl), L.compile_loop(c.plant, c.reference, c.eso,
+                                                        c.controller, c.trim_point)))
+    lps = [lp for _r, lp in runs]
+    accs, status, done, env = L.run_batch(_batch_list(lps), 100, 21)
+    assert list(status) == [0, 0, 0] and list(done) == [lp.final_step + 1 for lp in lps]
+    for (run, lp), row, w in zip(runs, accs, env):
+        m = metrics_from_acc(L.acc_of_row(row), T.seconds(lp.sample_time_ns))
+        assert m == run.metrics
+        # The decimated envelope holds each window's largest |e|; its maximum is max |e|.
+        assert float(np.max(w)) == m.max_err_deg
+    # Threads and run order change nothing.
+    numba.set_num_threads(1)
+    try:
+        one = L.run_batch(_batch_list(lps[::-1]), 100, 21)
+    finally:
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    assert np.array_equal(one[0][::-1], accs, equal_nan=True)
+    assert np.array_equal(one[3][::-1], env)
+
+
+def test_mixed_laws_in_one_batch():
+    lps = [_lp(controller=c)[2] for c in ('backstepping', 'adrc')]
+    accs, status, _done, _env = L.run_batch(_batch_list(lps), 100, 0)
+    for lp, row in zip(lps, accs):
+        ls, _st, _tr = _trace(lp)
+        assert _same(L.acc_of_row(row), ls.acc)
+    assert list(status) == [0, 0]
+
+
+def test_acc_rows_round_trip():
+    acc = MetricsAcc(5, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 2, 0.5, 0.0, 0.04, 3, 0.01, math.nan,
+                     0.02)
+    row = np.zeros(L.N_ACC)
+    L._acc_row(acc, row)
+    assert _same(L.acc_of_row(row), acc)

@@ -1,0 +1,338 @@
+"""The control laws' compiled kernels (hsv_controller.kernels) against their ``.py_func``.
+
+Verifies: every kernel of the module has cases here, and each compiled kernel returns exactly
+what its plain-Python ``.py_func`` returns (NamedTuples field by field) on representative and
+edge inputs: backstepping's 'printed' and 'proof' laws on both signs of χ̇1 − f̂ and e2 = 0; the
+exact and Euler updates with and without projection, an escape of γ̂ inside a sample
+(denominator <= 0 → inf, then the projection's clip), η̂ reaching eta_hat_max inside a sample
+and starting at it; ADRC standard and printed forms at times before, inside, at and after the
+gain table and with a one-point table; the tuner's loop step (first sample, saturation), its
+step metrics (normal, saturated, diverged) and a population's costs.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hsv_controller import kernels as K
+from hsv_controller.adrc import compile_adrc
+from hsv_controller.backstepping import BacksteppingConfig, compile_backstepping
+from hsv_controller.gains import GainTable, load_gain_table
+from hsv_controller.kernels import BacksteppingState
+from hsv_controller.tuning import DIVERGED_COST, DIVERGED_RATIO, PitchModel, prepare
+from hsv_eso.kernels import EsoState
+
+# No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
+# .py_func, so the two agree bit for bit (hsv_msgs_py.kernels docstring); the brief's bound is
+# 1e-12, exact equality holds and is what is asserted.
+KERNEL_TOL = 0.0
+T_S = 0.01
+B0 = 2.8166
+NAN, INF = math.nan, math.inf
+
+
+# -- compiled vs plain Python ----------------------------------------------------------------
+
+def _leaf_difference(a, b) -> float:
+    """|a − b| / max(1, |a|, |b|) for numbers (relative above 1, absolute below); NaN equals NaN
+    and equal infinities agree; anything else that differs is inf."""
+    a_bool, b_bool = isinstance(a, (bool, np.bool_)), isinstance(b, (bool, np.bool_))
+    if a_bool or b_bool:
+        return 0.0 if a_bool and b_bool and bool(a) == bool(b) else math.inf
+    a, b = float(a), float(b)
+    if a == b or (math.isnan(a) and math.isnan(b)):
+        return 0.0
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.inf
+    return abs(a - b) / max(1.0, abs(a), abs(b))
+
+
+def result_difference(compiled, plain) -> float:
+    """Largest leaf difference of two kernel results (tuples and NamedTuples field by field,
+    arrays element by element); inf on a different structure or NamedTuple class."""
+    if isinstance(compiled, tuple) or isinstance(plain, tuple):
+        if type(compiled) is not type(plain) and (hasattr(compiled, '_fields')
+                                                 or hasattr(plain, '_fields')):
+            return math.inf
+        if not (isinstance(compiled, tuple) and isinstance(plain, tuple)) \
+                or len(compiled) != len(plain):
+            return math.inf
+        return max((result_difference(a, b) for a, b in zip(compiled, plain)), default=0.0)
+    if isinstance(compiled, np.ndarray) or isinstance(plain, np.ndarray):
+        a, b = np.asarray(compiled), np.asarray(plain)
+        if a.shape != b.shape:
+            return math.inf
+        return max((_leaf_difference(x, y) for x, y in zip(a.ravel(), b.ravel())), default=0.0)
+    return _leaf_difference(compiled, plain)
+
+
+def _kernels(module) -> set[str]:
+    """Names of the compiled kernels defined in ``module`` (not the ones it imports)."""
+    return {name for name, obj in vars(module).items()
+            if hasattr(obj, 'py_func') and obj.py_func.__module__ == module.__name__}
+
+
+# -- inputs ------------------------------------------------------------------------------------
+
+def bs_params(**kw):
+    return compile_backstepping(BacksteppingConfig(**kw), T_S)
+
+
+P_PRINTED = bs_params()
+P_PROOF = bs_params(law='proof')
+P_FREE = bs_params(projection=False)
+P_FREE_EULER = bs_params(projection=False, integrator='euler')
+P_BOX_EULER = bs_params(integrator='euler')
+P_ESCAPE = bs_params(projection=False, gamma_hat0=5.0, lambda2=1e3)
+P_ESCAPE_BOX = bs_params(projection=True, gamma_hat0=5.0, lambda2=1e3, gamma_hat_max=10.0)
+P_ETA_BOUND = bs_params(projection=True, eta_hat_max=0.1005, gamma_hat_max=1e6)
+
+
+def _bs_args():
+    """(φr, φ̇r, φ̈r, x1, x2, f̂, b0): a few fixed, the rest seeded random."""
+    rng = np.random.default_rng(2024)
+    out = [(0.05, 0.01, 0.003, 0.03, 0.05, 0.2, B0),       # χ̇1 − f̂ < 0
+           (0.05, 0.01, 0.003, 0.03, 0.05, -2.0, B0),      # χ̇1 − f̂ > 0
+           (0.0, 0.0, 0.0, 0.0, 0.0, 0.3, B0),             # e2 = 0
+           (0.2, 0.0, 0.0, 0.0, 0.0, 0.0, B0),             # the escape scenario: e2 = 2
+           (0.04, 0.0, 0.0, 0.01, -0.1, 1.0, 1.45)]
+    for _ in range(6):
+        phi_r, x1 = rng.uniform(0.0, 0.1, 2)
+        out.append((float(phi_r), float(rng.normal(0, 0.01)), float(rng.normal(0, 0.01)),
+                    float(x1), float(rng.normal(0, 0.05)), float(rng.normal(0, 0.3)),
+                    float(rng.uniform(1.4, 3.4))))
+    return out
+
+
+STATES = [BacksteppingState(0.1, 0.1), BacksteppingState(0.3, 0.5), BacksteppingState(4.99, 9.9),
+          BacksteppingState(0.1, 5.0)]
+
+CASES = {}
+
+
+def cases(name):
+    def register(fn):
+        CASES[name] = fn
+        return fn
+    return register
+
+
+@cases('backstepping_command')
+def _():
+    return [(f'{law}, state {i}, args {j}', (p, s, *args), None)
+            for law, p in (('printed', P_PRINTED), ('proof', P_PROOF))
+            for i, s in enumerate(STATES) for j, args in enumerate(_bs_args())]
+
+
+def _is_inf(result):
+    assert math.isinf(result.gamma_hat)
+
+
+def _clipped_to(value):
+    def check(result):
+        assert result.gamma_hat == value
+    return check
+
+
+def _eta_at(value):
+    def check(result):
+        assert result.eta_hat == value
+    return check
+
+
+@cases('backstepping_update')
+def _():
+    out = []
+    for name, p in (('exact, projection', P_PRINTED), ('exact, free', P_FREE),
+                    ('euler, free', P_FREE_EULER), ('euler, projection', P_BOX_EULER)):
+        for i, s in enumerate(STATES):
+            for j, args in enumerate(_bs_args()):
+                cmd = K.backstepping_command(p, s, *args)
+                out.append((f'{name}, state {i}, args {j}', (p, s, cmd), None))
+    s = BacksteppingState(0.1, 5.0)
+    cmd = K.backstepping_command(P_ESCAPE, s, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, B0)
+    out += [('escape inside the sample: inf', (P_ESCAPE, s, cmd), _is_inf),
+             ('escape inside the sample, projection: clipped', (P_ESCAPE_BOX, s, cmd),
+              _clipped_to(10.0))]
+    s = BacksteppingState(0.1, 0.1)
+    cmd = K.backstepping_command(P_ETA_BOUND, s, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, B0)
+    out += [('eta reaches its bound inside the sample', (P_ETA_BOUND, s, cmd), _eta_at(0.1005)),
+            ('eta starts at its bound', (P_ETA_BOUND, BacksteppingState(0.1005, 0.1), cmd),
+             _eta_at(0.1005)),
+            ('eta starts above its bound', (P_ETA_BOUND, BacksteppingState(0.2, 0.1), cmd),
+             _eta_at(0.1005)),
+            ('gamma below the box', (P_PRINTED, BacksteppingState(0.1, 1e-4), cmd),
+             _clipped_to(0.01))]
+    return out
+
+
+PAPER = compile_adrc('standard', load_gain_table('paper'))
+PAPER_PRINTED = compile_adrc('printed', load_gain_table('paper'))
+ONE_POINT = compile_adrc('standard', GainTable((10.0,), (4.0,), (2.0,)))
+TIMES = [-5.0, 0.0, 1e-9, 20.0, 35.0, 40.0, 99.99, 100.0, 110.0, 150.0, 150.01, 1e4]
+
+
+@cases('adrc_gains')
+def _():
+    return [(f'{name}, t = {t}', (p, t), None) for t in TIMES
+            for name, p in (('paper', PAPER), ('one point', ONE_POINT))]
+
+
+@cases('adrc_law')
+def _():
+    return [(f'form {form}, {args}', (form, *args), None)
+            for form in (K.ADRC_STANDARD, K.ADRC_PRINTED)
+            for args in ((78.44, 14.14, 0.02, -0.04, 0.2, B0), (2.0, 3.0, 1.0, 1.0, 0.0, 5.0),
+                         (15.04, 19.12, -0.3, 0.1, -1.5, 1.45), (1.0, 1.0, 0.0, 0.0, 0.0, 1e-3))]
+
+
+@cases('adrc_command')
+def _():
+    return [(f'{name}, t = {t}', (p, t, 0.05, 0.01, 0.03, 0.05, 0.2, B0), None)
+            for t in TIMES
+            for name, p in (('standard', PAPER), ('printed', PAPER_PRINTED),
+                            ('one point', ONE_POINT))]
+
+
+DESIGN = PitchModel(a1=-0.05997641447900182, a2=0.32641693176965914, a4=2.81658113319858,
+                    a5=0.0, a6=0.037083460081406686)
+LATE = PitchModel(a1=-0.0748, a2=0.376, a4=3.31, a5=-2.14e-6, a6=0.0461, a3=0.1, a7=0.02)
+PREPARED = {'design': prepare(DESIGN), 'late, a3 a7': prepare(LATE)}
+
+
+def _loop_args(p, kp, kd, ref, x, eso, u_prev, first):
+    return (p.phi, p.gam, p.eso_gains, p.b0, kp, kd, ref, *x, eso, u_prev, first, p.limit_rad)
+
+
+@cases('tuning_loop_step')
+def _():
+    out = []
+    eso0 = EsoState(0.0, 0.0, 0.0, 0.0, 0.0, 0)
+    eso1 = EsoState(1e-3, 2e-3, -0.05, 0.01, 9e-4, 7)
+    for name, p in PREPARED.items():
+        out += [(f'{name}, first sample', _loop_args(p, 60.0, 13.0, p.step_rad, (0.0, 0.0, 0.0),
+                                                     eso0, 0.0, True), None),
+                (f'{name}, later sample', _loop_args(p, 60.0, 13.0, p.step_rad,
+                                                     (1e-3, 2e-3, 1e-4), eso1, 0.01, False),
+                 None),
+                (f'{name}, saturated (+)', _loop_args(p, 400.0, 13.0, 1.0, (0.0, 0.0, 0.0),
+                                                      eso1, 0.5, False), None),
+                (f'{name}, saturated (-)', _loop_args(p, 400.0, 150.0, -1.0, (0.1, 0.2, 0.0),
+                                                      eso1, -0.5, False), None)]
+    return out
+
+
+def _diverged(result):
+    assert result[3] is True
+
+
+@cases('tuning_step_metrics')
+def _():
+    out = []
+    for name, p in PREPARED.items():
+        for kp, kd, check in ((60.0, 13.0, None), (84.497, 13.24, None), (0.0, 0.0, None),
+                              (400.0, 150.0, None), (30.0, 210.0, None),
+                              (-50.0, 1.0, _diverged)):
+            out.append((f'{name}, kp {kp}, kd {kd}',
+                        (p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s,
+                         p.n_steps, DIVERGED_RATIO, kp, kd), check))
+    return out
+
+
+@cases('tuning_costs')
+def _():
+    rng = np.random.default_rng(8)
+    kp = np.concatenate([rng.uniform(1.0, 400.0, 30), [-50.0, 0.0, 30.0]])
+    kd = np.concatenate([rng.uniform(1.0, 150.0, 30), [1.0, 0.0, 210.0]])
+    out = []
+    for name, p in PREPARED.items():
+        cfg = p.cfg
+        out.append((f'{name}, population of {kp.size}',
+                    (p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s, p.n_steps,
+                     DIVERGED_RATIO, DIVERGED_COST, 0.01 * cfg.overshoot_allow_pct,
+                     cfg.overshoot_weight_s2, cfg.saturation_weight_s, kp, kd), None))
+        out.append((f'{name}, empty population',
+                    (p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s, p.n_steps,
+                     DIVERGED_RATIO, DIVERGED_COST, 0.05, 10.0, 1.0, np.zeros(0), np.zeros(0)),
+                    None))
+    return out
+
+
+def test_every_kernel_has_cases():
+    assert _kernels(K) == set(CASES)
+
+
+@pytest.mark.parametrize('name', sorted(CASES))
+def test_compiled_kernel_equals_py_func(name):
+    kernel = getattr(K, name)
+    worst = 0.0
+    inputs = CASES[name]()
+    for label, args, check in inputs:
+        compiled = kernel(*args)
+        d = result_difference(compiled, kernel.py_func(*args))
+        assert d <= KERNEL_TOL, f'{name}, {label}: compiled and py_func differ by {d!r}'
+        if check is not None:
+            check(compiled)
+        worst = max(worst, d)
+    print(f'\n{name}: largest compiled vs py_func difference {worst!r} ({len(inputs)} inputs)')
+
+
+def test_the_edge_cases_reach_their_branches():
+    """The escape case really has 2 γ̂² K >= 1, and η̂ really hits its bound mid-sample."""
+    s = BacksteppingState(0.1, 5.0)
+    cmd = K.backstepping_command(P_ESCAPE, s, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, B0)
+    eta_int = 0.1 * T_S + 0.5 * 1e-1 * 3.0 * cmd.e2_radps ** 2 * T_S ** 2
+    big_k = 1e3 * 3.0 * cmd.e2_radps ** 2 * (cmd.vartheta_radps2 * T_S + eta_int)
+    assert 1.0 - 2.0 * 25.0 * big_k <= 0.0
+    s = BacksteppingState(0.1, 0.1)
+    cmd = K.backstepping_command(P_ETA_BOUND, s, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, B0)
+    rate = 0.1 * 3.0 * cmd.e2_radps ** 2
+    assert 0.1 < 0.1005 < 0.1 + rate * T_S                   # the bound is crossed inside
+    free = K.backstepping_update(bs_params(projection=False), s, cmd)
+    assert free.eta_hat > 0.1005
+
+
+def test_costs_of_a_population_are_the_costs_of_its_members():
+    p = PREPARED['design']
+    cfg = p.cfg
+    kp = np.array([60.0, -50.0, 0.0])
+    kd = np.array([13.0, 1.0, 0.0])
+    costs = K.tuning_costs(p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s,
+                           p.n_steps, DIVERGED_RATIO, DIVERGED_COST,
+                           0.01 * cfg.overshoot_allow_pct, cfg.overshoot_weight_s2,
+                           cfg.saturation_weight_s, kp, kd)
+    for i in range(3):
+        itae, os_, sat, div, at = K.tuning_step_metrics(
+            p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s, p.n_steps,
+            DIVERGED_RATIO, kp[i], kd[i])
+        want = (DIVERGED_COST * (2.0 - at / p.n_steps) if div else
+                itae + cfg.overshoot_weight_s2 * max(0.0, os_ - 0.01 * cfg.overshoot_allow_pct)
+                + cfg.saturation_weight_s * sat)
+        assert costs[i] == want
+
+
+def test_result_difference_sees_every_kind_of_difference():
+    """The comparison helper itself: one ulp, NaN vs a number, inf vs a number, a bool, an
+    array element, a length and a NamedTuple class all count; NaN vs NaN does not."""
+    from typing import NamedTuple
+
+    class A(NamedTuple):
+        x: float
+        y: float
+
+    class B(NamedTuple):
+        x: float
+        y: float
+
+    one = 1.0
+    assert result_difference((one, 2.0), (one, 2.0)) == 0.0
+    assert result_difference(A(math.nan, 1.0), A(math.nan, 1.0)) == 0.0
+    assert result_difference(A(math.inf, 1.0), A(math.inf, 1.0)) == 0.0
+    assert 0.0 < result_difference(A(one, 0.0), A(math.nextafter(one, 2.0), 0.0)) < 1e-15
+    assert 0.0 < result_difference(1e-300, 0.0)
+    for a, b in ((A(math.nan, 1.0), A(0.0, 1.0)), (math.inf, 1e308), (-math.inf, math.inf),
+                 (True, False), (True, 1.0), (A(1.0, 2.0), B(1.0, 2.0)), ((1.0,), (1.0, 2.0)),
+                 (np.array([1.0, 2.0]), np.array([1.0, 3.0])), (np.zeros(2), np.zeros(3))):
+        assert result_difference(a, b) > 0.0, (a, b)

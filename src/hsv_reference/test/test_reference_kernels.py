@@ -1,0 +1,190 @@
+"""The reference's compiled kernel (hsv_reference.kernels) against its plain-Python ``.py_func``.
+
+Verifies: every kernel of the module has cases here, and each compiled kernel returns exactly
+what its ``.py_func`` returns for all three kinds of profile: reentry (T_r = 10 s and 1 s,
+with and without sine_ramp, before, inside and after every blend, at the breakpoints, at and
+after the sine's start), waypoints (before the first, one waypoint, during and after moves,
+exactly at a waypoint, moves that touch) and csv (before, at and between knots, after); the
+cosine blend at and beyond its ends; and that reference_sample picks the kind's shape.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hsv_reference import kernels as K
+from hsv_reference.profiles import csv_profile, reentry_profile, waypoint_profile
+
+# No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
+# .py_func, so the two agree bit for bit (hsv_msgs_py.kernels docstring); the brief's bound is
+# 1e-12, exact equality holds and is what is asserted.
+KERNEL_TOL = 0.0
+PHI0_RAD = math.radians(3.301)
+NAN, INF = math.nan, math.inf
+
+
+# -- compiled vs plain Python ----------------------------------------------------------------
+
+def _leaf_difference(a, b) -> float:
+    """|a − b| / max(1, |a|, |b|) for numbers (relative above 1, absolute below); NaN equals NaN
+    and equal infinities agree; anything else that differs is inf."""
+    a_bool, b_bool = isinstance(a, (bool, np.bool_)), isinstance(b, (bool, np.bool_))
+    if a_bool or b_bool:
+        return 0.0 if a_bool and b_bool and bool(a) == bool(b) else math.inf
+    a, b = float(a), float(b)
+    if a == b or (math.isnan(a) and math.isnan(b)):
+        return 0.0
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.inf
+    return abs(a - b) / max(1.0, abs(a), abs(b))
+
+
+def result_difference(compiled, plain) -> float:
+    """Largest leaf difference of two kernel results (tuples and NamedTuples field by field,
+    arrays element by element); inf on a different structure or NamedTuple class."""
+    if isinstance(compiled, tuple) or isinstance(plain, tuple):
+        if type(compiled) is not type(plain) and (hasattr(compiled, '_fields')
+                                                 or hasattr(plain, '_fields')):
+            return math.inf
+        if not (isinstance(compiled, tuple) and isinstance(plain, tuple)) \
+                or len(compiled) != len(plain):
+            return math.inf
+        return max((result_difference(a, b) for a, b in zip(compiled, plain)), default=0.0)
+    if isinstance(compiled, np.ndarray) or isinstance(plain, np.ndarray):
+        a, b = np.asarray(compiled), np.asarray(plain)
+        if a.shape != b.shape:
+            return math.inf
+        return max((_leaf_difference(x, y) for x, y in zip(a.ravel(), b.ravel())), default=0.0)
+    return _leaf_difference(compiled, plain)
+
+
+def _kernels(module) -> set[str]:
+    """Names of the compiled kernels defined in ``module`` (not the ones it imports)."""
+    return {name for name, obj in vars(module).items()
+            if hasattr(obj, 'py_func') and obj.py_func.__module__ == module.__name__}
+
+
+
+# -- inputs ------------------------------------------------------------------------------------
+
+def _reentry_times(transition_s):
+    ends = [b for t0 in (20.0, 60.0, 100.0) for b in (t0, t0 + transition_s)] + [120.0]
+    near = [b + d for b in ends for d in (-1e-9, 0.0, 1e-9)]
+    inside = [t0 + f * transition_s for t0 in (20.0, 60.0, 100.0, 120.0)
+              for f in (0.01, 0.25, 0.5, 0.99)]
+    return ([-5.0, 0.0, 10.0, 40.0, 80.0, 115.0, 123.75, 135.0, 150.0, 1e4] + near + inside
+            + list(np.random.default_rng(1).uniform(-5.0, 160.0, 50)))
+
+
+def _profiles(tmp_path):
+    times = np.array([0.0, 0.7, 1.5, 3.0, 3.2, 5.0, 9.0])
+    pitch_deg = 3.0 + np.sin(times)
+    path = tmp_path / 'ref.csv'
+    path.write_text('time_s,pitch_deg\n' + ''.join(f'{float(t)!r},{float(p)!r}\n'
+                                                   for t, p in zip(times, pitch_deg)))
+    csv_times = ([-1.0, 0.0, 9.0, 12.0] + [float(t) + d for t in times for d in (-1e-9, 0.0, 1e-9)]
+                 + list(np.linspace(0.0, 9.0, 37)))
+    wp = [(0.0, PHI0_RAD), (20.0, PHI0_RAD + 0.05), (60.0, PHI0_RAD - 0.03), (100.0, PHI0_RAD)]
+    touching = [(5.0, 0.01), (12.0, -0.02), (19.5, 0.04), (27.0, 0.04), (40.0, 0.0)]
+    wp_times = [-10.0, 0.0, 5.0, 20.0, 20.0 + 1e-9, 25.0, 30.0, 59.999, 60.0, 65.0, 100.0,
+                105.0, 110.0, 200.0]
+    return {
+        'reentry, T_r 10 s': (reentry_profile(PHI0_RAD, 10.0), _reentry_times(10.0)),
+        'reentry, T_r 1 s': (reentry_profile(PHI0_RAD, 1.0), _reentry_times(1.0)),
+        'reentry, T_r 10 s, sine ramp': (reentry_profile(PHI0_RAD, 10.0, True),
+                                         _reentry_times(10.0)),
+        'reentry, T_r 1 s, sine ramp': (reentry_profile(PHI0_RAD, 1.0, True),
+                                        _reentry_times(1.0)),
+        'waypoints': (waypoint_profile(wp, 10.0), wp_times),
+        'waypoints, touching moves': (waypoint_profile(touching, 7.5),
+                                      list(np.linspace(0.0, 50.0, 201)) + [19.5, 27.0, 34.5]),
+        'one waypoint': (waypoint_profile([(5.0, 0.03)], 10.0), [-1.0, 5.0, 50.0]),
+        'csv': (csv_profile(path), csv_times),
+    }
+
+
+def _kind_cases(kind):
+    def build(tmp_path):
+        return [(f'{name}, t = {t!r}', (prof.params, float(t)), None)
+                for name, (prof, times) in _profiles(tmp_path).items()
+                if kind is None or prof.params.kind == kind for t in times]
+    return build
+
+
+def _blend_cases(tmp_path):
+    return [(f'x = {x!r}, T = {big_t!r}', (x, big_t), None)
+            for big_t in (10.0, 1.0, 7.5) for x in (-1.0, 0.0, 1e-12, 0.3, 0.5 * big_t,
+                                                    big_t - 1e-9, big_t, big_t + 1.0, INF)]
+
+
+CASES = {
+    'cosine_blend': _blend_cases,
+    '_reentry': _kind_cases(K.REF_REENTRY),
+    '_waypoints': _kind_cases(K.REF_WAYPOINTS),
+    '_spline': _kind_cases(K.REF_CSV),
+    'reference_sample': _kind_cases(None),
+}
+
+
+def test_every_kernel_has_cases():
+    assert _kernels(K) == set(CASES)
+
+
+@pytest.mark.parametrize('name', sorted(CASES))
+def test_compiled_kernel_equals_py_func(name, tmp_path):
+    kernel = getattr(K, name)
+    worst = 0.0
+    inputs = CASES[name](tmp_path)
+    assert inputs
+    for label, args, check in inputs:
+        compiled = kernel(*args)
+        d = result_difference(compiled, kernel.py_func(*args))
+        assert d <= KERNEL_TOL, f'{name}, {label}: compiled and py_func differ by {d!r}'
+        if check is not None:
+            check(compiled)
+        worst = max(worst, d)
+    print(f'\n{name}: largest compiled vs py_func difference {worst!r} ({len(inputs)} inputs)')
+
+
+def test_reference_sample_dispatches_on_the_kind(tmp_path):
+    shapes = {K.REF_REENTRY: K._reentry, K.REF_WAYPOINTS: K._waypoints, K.REF_CSV: K._spline}
+    kinds = set()
+    for prof, times in _profiles(tmp_path).values():
+        kinds.add(prof.params.kind)
+        for t in times:
+            assert K.reference_sample(prof.params, float(t)) == shapes[prof.params.kind](
+                prof.params, float(t))
+    assert kinds == set(shapes)
+
+
+def test_cosine_blend_ends():
+    assert K.cosine_blend(0.0, 10.0) == (0.0, 0.0, 0.0)
+    assert K.cosine_blend(-INF, 10.0) == (0.0, 0.0, 0.0)
+    assert K.cosine_blend(10.0, 10.0) == K.cosine_blend(INF, 10.0) == (1.0, 0.0, 0.0)
+
+
+def test_result_difference_sees_every_kind_of_difference():
+    """The comparison helper itself: one ulp, NaN vs a number, inf vs a number, a bool, an
+    array element, a length and a NamedTuple class all count; NaN vs NaN does not."""
+    from typing import NamedTuple
+
+    class A(NamedTuple):
+        x: float
+        y: float
+
+    class B(NamedTuple):
+        x: float
+        y: float
+
+    one = 1.0
+    assert result_difference((one, 2.0), (one, 2.0)) == 0.0
+    assert result_difference(A(math.nan, 1.0), A(math.nan, 1.0)) == 0.0
+    assert result_difference(A(math.inf, 1.0), A(math.inf, 1.0)) == 0.0
+    assert 0.0 < result_difference(A(one, 0.0), A(math.nextafter(one, 2.0), 0.0)) < 1e-15
+    assert 0.0 < result_difference(1e-300, 0.0)
+    for a, b in ((A(math.nan, 1.0), A(0.0, 1.0)), (math.inf, 1e308), (-math.inf, math.inf),
+                 (True, False), (True, 1.0), (A(1.0, 2.0), B(1.0, 2.0)), ((1.0,), (1.0, 2.0)),
+                 (np.array([1.0, 2.0]), np.array([1.0, 3.0])), (np.zeros(2), np.zeros(3))):
+        assert result_difference(a, b) > 0.0, (a, b)
