@@ -29,12 +29,12 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_rtt import measure_rtt_us  # noqa: E402
+from bench_rtt import measure_rtt_us
 
-from hsv_bringup.offline import simulate  # noqa: E402
-from hsv_bringup.run import MODULES  # noqa: E402
-from hsv_bringup.scenario import load_scenario  # noqa: E402
-from hsv_msgs_py import topics as T  # noqa: E402
+from hsv_bringup.offline import simulate
+from hsv_bringup.run import MODULES
+from hsv_bringup.scenario import load_scenario
+from hsv_msgs_py import topics as T
 
 HOPS = 3   # plant → eso → controller → plant
 

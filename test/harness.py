@@ -39,11 +39,11 @@ Pitfalls handled here:
 from __future__ import annotations
 
 import os
-import sys
 import threading
 import time
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping
+from typing import TYPE_CHECKING, Any
 
 import pytest
 
@@ -51,8 +51,13 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 TEST_DIR = REPO_ROOT / 'test'
 
 from hsv_msgs_py import rosenv  # noqa: E402
-from hsv_msgs_py.supervisor import (ManagedProcess, OutputLine, Supervisor,  # noqa: E402,F401
-                                    WaitTimeout, remove_dead_fastdds_shm)
+from hsv_msgs_py.supervisor import (  # noqa: E402
+    ManagedProcess,
+    OutputLine,
+    Supervisor,
+    WaitTimeout,
+    remove_dead_fastdds_shm,
+)
 
 if TYPE_CHECKING:
     from rclpy.node import Node

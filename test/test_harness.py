@@ -7,14 +7,13 @@ Run: PYTHONPATH=test python -m pytest -p no:cacheprovider test/test_harness.py
 """
 from __future__ import annotations
 
+import fcntl
+import os
 import signal
 import time
 from pathlib import Path
 
 import pytest
-
-import fcntl
-import os
 
 from harness import Launcher, WaitTimeout
 from hsv_msgs_py import rosenv, status

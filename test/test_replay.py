@@ -15,9 +15,6 @@ import pytest
 import yaml
 
 from harness import Launcher
-from hsv_msgs_py import topics as T
-from hsv_msgs_py.config import flatten
-
 from hsv_bag.replay import EXIT_ERROR, EXIT_WAIT_TIMEOUT, eso_params_file, main
 from hsv_bag.replay_plan import ReplayOptions, plan, select_topics, wall_offset_s
 from hsv_bag.rosbag2 import BagError, open_bag
@@ -25,7 +22,9 @@ from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY
 from hsv_bringup.offline import simulate
 from hsv_bringup.recording import RecorderConfig
 from hsv_bringup.scenario import load_scenario, node_configs
+from hsv_msgs_py import topics as T
 from hsv_msgs_py.codecs import decode_joint_state
+from hsv_msgs_py.config import flatten
 
 DURATION_S = 2.0          # short runs: 201 samples at 100 Hz
 SAMPLES = 201
@@ -188,8 +187,8 @@ def _write_recorder_params(path, bag_out, src_bag):
 @pytest.mark.parametrize('b0_source', ['schedule', 'live'])
 def test_live_eso_reestimates_the_recorded_estimate(ros_launch: Launcher, tmp_path_factory,
                                                     tmp_path, b0_source):
-    from std_msgs.msg import String
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
 
     src = _make_bag(tmp_path_factory, f'replay-eso-{b0_source}', 'backstepping',
                     [f'design.b0_source={b0_source}'])

@@ -7,8 +7,6 @@ import sys
 import pytest
 
 
-
-
 @pytest.mark.ros
 def test_reproduce_writes_report_and_figures(tmp_path):
     out, runs = tmp_path / 'docs', tmp_path / 'runs'

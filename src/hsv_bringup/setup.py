@@ -12,11 +12,22 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/foxglove', ['hsv_bringup/foxglove/hsv_layout.json']),
     ],
-    install_requires=['setuptools', 'numpy', 'numba', 'pyyaml', 'matplotlib', 'hsv_msgs_py', 'hsv_plant', 'hsv_reference', 'hsv_eso', 'hsv_controller', 'hsv_bag'],
+    install_requires=[
+        'setuptools', 'numpy', 'numba', 'pyyaml', 'matplotlib', 'hsv_msgs_py', 'hsv_plant',
+        'hsv_reference', 'hsv_eso', 'hsv_controller', 'hsv_bag', 'foxglove-sdk',
+    ],
+    extras_require={'test': ['pytest']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Running a scenario: scenarios, the compiled closed loop and batch engine, the offline runner, the node graph (supervisor, recorder, live view) and its results.',
+    description=(
+        'Running a scenario: scenarios, the compiled closed loop and batch engine, the offline '
+        'runner, the node graph (supervisor, recorder, live view) and its results.'
+    ),
     license='Apache-2.0',
-    entry_points={'console_scripts': ['recorder_node = hsv_bringup.recorder:main', 'hsv-simulate = hsv_bringup.offline:main', 'hsv-run = hsv_bringup.run:main']},
+    entry_points={'console_scripts': [
+        'recorder_node = hsv_bringup.recorder:main',
+        'hsv-simulate = hsv_bringup.offline:main',
+        'hsv-run = hsv_bringup.run:main',
+    ]},
 )

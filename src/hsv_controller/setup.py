@@ -11,11 +11,21 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools', 'numpy', 'numba', 'scipy', 'pyyaml', 'hsv_msgs_py', 'hsv_eso'],
+    install_requires=[
+        'setuptools', 'numpy', 'numba', 'scipy', 'pyyaml', 'hsv_msgs_py', 'hsv_eso', 'hsv_plant',
+        'hsv_reference',
+    ],
+    extras_require={'test': ['pytest']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Adaptive backstepping (eqs. 21-26) and ADRC (eq. 36) pitch laws (kernels), gain tables, GA tuning and the controller node.',
+    description=(
+        'Adaptive backstepping (eqs. 21-26) and ADRC (eq. 36) pitch laws (kernels), gain tables, GA'
+        ' tuning and the controller node.'
+    ),
     license='Apache-2.0',
-    entry_points={'console_scripts': ['controller_node = hsv_controller.node:main', 'hsv-tune-adrc = hsv_controller.tuning:main']},
+    entry_points={'console_scripts': [
+        'controller_node = hsv_controller.node:main',
+        'hsv-tune-adrc = hsv_controller.tuning:main',
+    ]},
 )

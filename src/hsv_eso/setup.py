@@ -12,10 +12,14 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools', 'numpy', 'numba', 'hsv_msgs_py'],
+    extras_require={'test': ['pytest']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Extended state observer of eq. (15) (discrete ZOH-current and Euler forms, kernels) and the ESO node.',
+    description=(
+        'Extended state observer of eq. (15) (discrete ZOH-current and Euler forms, kernels) and '
+        'the ESO node.'
+    ),
     license='Apache-2.0',
     entry_points={'console_scripts': ['eso_node = hsv_eso.node:main']},
 )

@@ -2,19 +2,36 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>hsv_msgs_py</name>
-  <version>0.1.0</version>
-  <description>Topic contract (names, standard message types, QoS, conversions) and shared ROS-free config helpers for the HSV pitch autopilot.</description>
+  <version>0.2.0</version>
+  <description>Topic contract (names, standard message types, QoS, CDR codecs), validated config dataclasses, shared kernels, loopback DDS environment, node plumbing and the process supervisor of the HSV pitch autopilot.</description>
   <maintainer email="gnc@example.com">HSV GNC team</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Keys are rosdep keys. ROS packages: their names. Python libraries: their rosdistro
+       keys (rosdep/python.yaml) where one exists: python3-numpy, python3-scipy, python3-yaml,
+       python3-matplotlib, python3-numba, python3-pytest.
+       python3-numba: rosdistro maps it for Debian and Ubuntu bionic/focal only; on noble
+       (Jazzy) it comes from pip (requirements.lock).
+       Without a rosdistro key, named by its convention for pip-installed keys
+       (python3-<PyPI name>-pip; they resolve through a local rosdep source, the versions
+       are pinned in requirements.lock): python3-rosbags-pip.
+       test/test_packaging.py checks the exec_depends against what the code imports (lazy
+       imports count). -->
+  <!-- rosgraph_msgs: imported by type name (topics.message_class: /clock).
+       Its tests also import hsv_plant, which cannot be a test_depend (hsv_plant
+       depends on hsv_msgs_py: a cycle colcon refuses). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -13,10 +13,15 @@ setup(
         ('share/' + package_name + '/config', ['hsv_msgs_py/config/fastdds_localhost.xml']),
     ],
     install_requires=['setuptools', 'numpy', 'numba', 'pyyaml'],
+    extras_require={'test': ['pytest']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Topic contract (names, standard message types, QoS, CDR codecs), validated config dataclasses, shared kernels, loopback DDS environment, node plumbing and the process supervisor of the HSV pitch autopilot.',
+    description=(
+        'Topic contract (names, standard message types, QoS, CDR codecs), validated config '
+        'dataclasses, shared kernels, loopback DDS environment, node plumbing and the process '
+        'supervisor of the HSV pitch autopilot.'
+    ),
     license='Apache-2.0',
     entry_points={'console_scripts': []},
 )

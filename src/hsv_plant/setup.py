@@ -11,11 +11,20 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools', 'numpy', 'numba', 'scipy', 'hsv_msgs_py'],
+    install_requires=[
+        'setuptools', 'numpy', 'numba', 'scipy', 'hsv_msgs_py', 'hsv_reference', 'ambiance',
+    ],
+    extras_require={'test': ['pytest']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Winged-cone hypersonic vehicle pitch-plane plant: kernels of eq. (1)-(2), US76 table, trim, linearisation, design schedule, hsv-trim and the plant node (owns /clock).',
+    description=(
+        'Winged-cone hypersonic vehicle pitch-plane plant: kernels of eq. (1)-(2), US76 table, '
+        'trim, linearisation, design schedule, hsv-trim and the plant node (owns /clock).'
+    ),
     license='Apache-2.0',
-    entry_points={'console_scripts': ['plant_node = hsv_plant.node:main', 'hsv-trim = hsv_plant.cli:main']},
+    entry_points={'console_scripts': [
+        'plant_node = hsv_plant.node:main',
+        'hsv-trim = hsv_plant.cli:main',
+    ]},
 )

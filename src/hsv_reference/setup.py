@@ -12,10 +12,14 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools', 'numpy', 'numba', 'scipy', 'hsv_msgs_py'],
+    extras_require={'test': ['pytest']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Reentry pitch reference profiles with analytic derivatives (kernel) and the reference node.',
+    description=(
+        'Reentry pitch reference profiles with analytic derivatives (kernel) and the reference '
+        'node.'
+    ),
     license='Apache-2.0',
     entry_points={'console_scripts': ['reference_node = hsv_reference.node:main']},
 )

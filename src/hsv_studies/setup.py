@@ -11,11 +11,22 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools', 'numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'hsv_msgs_py', 'hsv_bag', 'hsv_bringup'],
+    install_requires=[
+        'setuptools', 'numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'hsv_msgs_py', 'hsv_bag',
+        'hsv_bringup', 'distributed',
+    ],
+    extras_require={'test': ['pytest']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
-    description='Studies over runs: compare, the paper reproduction, dispersion campaigns with paired statistics, the worst-case search and Dask execution.',
+    description=(
+        'Studies over runs: compare, the paper reproduction, dispersion campaigns with paired '
+        'statistics, the worst-case search and Dask execution.'
+    ),
     license='Apache-2.0',
-    entry_points={'console_scripts': ['hsv-compare = hsv_studies.compare:main', 'hsv-reproduce = hsv_studies.reproduce:main', 'hsv-campaign = hsv_studies.campaign:main']},
+    entry_points={'console_scripts': [
+        'hsv-compare = hsv_studies.compare:main',
+        'hsv-reproduce = hsv_studies.reproduce:main',
+        'hsv-campaign = hsv_studies.campaign:main',
+    ]},
 )

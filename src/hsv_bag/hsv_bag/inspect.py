@@ -38,11 +38,10 @@ from typing import Any, TextIO
 
 import yaml
 
-from hsv_msgs_py import topics as T
-from hsv_msgs_py.codecs import decode_joint_state, decode_pitch_trajectory, stamp_of
-
 from hsv_bag.rosbag2 import Bag, BagError, open_bag, verify
 from hsv_bag.runbag import RUN_KEY, SCENARIO_KEY
+from hsv_msgs_py import topics as T
+from hsv_msgs_py.codecs import decode_joint_state, decode_pitch_trajectory, stamp_of
 
 EXIT_OK = 0
 EXIT_ERROR = 2

@@ -30,11 +30,13 @@ import dataclasses
 import os
 import struct
 import zlib
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import BinaryIO, Iterator, Mapping, Sequence
+from typing import BinaryIO
 
 MAGIC = b'\x89MCAP0\r\n'
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL = 0x01, 0x02, 0x03, 0x04
+OP_MESSAGE, OP_CHUNK = 0x05, 0x06
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 0x07, 0x08, 0x0B, 0x0C
 OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
 _KNOWN_OPS = frozenset(range(0x01, 0x10))
@@ -160,7 +162,7 @@ class McapWriter:
         self.channels = list(channels)
         # Unbuffered: every write reaches the kernel at once, so after a failed write (a full
         # disk) nothing is left in a buffer to land later, and the file can be cut back.
-        self._file: BinaryIO = open(self.path, 'xb', buffering=0)
+        self._file: BinaryIO = open(self.path, 'xb', buffering=0)  # noqa: SIM115 (kept)
         self._crc = 0
         self._chunk_indexes: list[ChunkIndex] = []
         self._metadata_indexes: list[tuple[int, int, str]] = []

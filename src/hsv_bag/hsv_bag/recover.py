@@ -14,9 +14,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hsv_msgs_py import topics as T
-
 from hsv_bag.rosbag2 import BagError, recover
+from hsv_msgs_py import topics as T
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -56,15 +56,23 @@ from typing import Any
 
 import yaml
 
-from hsv_msgs_py import topics as T
-from hsv_msgs_py.status import EXIT_CONFIG, EXIT_LOOP, EXIT_OK, EXIT_WATCHDOG
-
 from hsv_bag.inspect import format_ns, one_line
-from hsv_bag.replay_plan import (CLOCK_TOPIC, LoadedBag, ReplayOptions, load_bag,
-                                 load_qos_overrides, output_name, parse_remap, parse_wait_for,
-                                 plan, wall_offset_s)
+from hsv_bag.replay_plan import (
+    CLOCK_TOPIC,
+    LoadedBag,
+    ReplayOptions,
+    load_bag,
+    load_qos_overrides,
+    output_name,
+    parse_remap,
+    parse_wait_for,
+    plan,
+    wall_offset_s,
+)
 from hsv_bag.rosbag2 import BagError, open_bag
 from hsv_bag.runbag import PARAMS_KEY
+from hsv_msgs_py import topics as T
+from hsv_msgs_py.status import EXIT_CONFIG, EXIT_LOOP, EXIT_OK, EXIT_WATCHDOG
 
 EXIT_ERROR = EXIT_CONFIG
 EXIT_STALLED = EXIT_LOOP
@@ -187,8 +195,8 @@ class Player:
                                       lambda m: self.ready_roles.add(m.data),
                                       T.qos_profile(T.READY.qos))
 
-        def service(name: str, action):  # noqa: ANN001, ANN202
-            def handle(_req, resp):  # noqa: ANN001, ANN202
+        def service(name: str, action):
+            def handle(_req, resp):
                 resp.success, resp.message = True, action()
                 return resp
             self.node.create_service(Trigger, f'~/{name}', handle)
@@ -207,7 +215,7 @@ class Player:
         while self._spinning:
             try:
                 self.executor.spin_once(timeout_sec=0.05)
-            except Exception:            # noqa: BLE001 - the context is shutting down
+            except Exception:
                 return
 
     def _sleep_until(self, deadline: float) -> None:

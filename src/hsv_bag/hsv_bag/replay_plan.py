@@ -12,15 +12,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Any
 
 import yaml
 
-from hsv_msgs_py import topics as T
-
 from hsv_bag.inspect import format_ns, match_topic
 from hsv_bag.rosbag2 import BagError, open_bag
+from hsv_msgs_py import topics as T
 
 CLOCK_TOPIC = T.CLOCK.name
 

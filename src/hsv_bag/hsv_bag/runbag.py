@@ -12,16 +12,16 @@ the run description (:data:`RUN_KEY`) and every node's ROS parameters (:data:`PA
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from hsv_msgs_py import topics as T
-from hsv_msgs_py.codecs import decode_joint_state, decode_pitch_trajectory
-
 from hsv_bag.mcap import MESSAGE_FIXED, MESSAGE_HEADER, OP_MESSAGE
 from hsv_bag.rosbag2 import BagError, BagTopic, BagWriter, open_bag
+from hsv_msgs_py import topics as T
+from hsv_msgs_py.codecs import decode_joint_state, decode_pitch_trajectory
 
 SCENARIO_KEY = 'hsv.scenario'      # custom_data: scenario YAML
 RUN_KEY = 'hsv.run'                # custom_data: run info YAML (controller, law, source)
@@ -148,7 +148,7 @@ class RunBagWriter:
     def error(self) -> OSError | None:
         return self._bag.error
 
-    def __enter__(self) -> 'RunBagWriter':
+    def __enter__(self) -> RunBagWriter:
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -255,7 +255,7 @@ def load_run(path: Path | str) -> RunData:
     bag = open_bag(path)
     by_topic: dict[str, list[bytes]] = {}
     contract = {}
-    for cid, (name, _type) in bag.topics.items():
+    for name, _type in bag.topics.values():
         t = T.contract_topic(name)
         if t is not None:
             contract[name] = t.name

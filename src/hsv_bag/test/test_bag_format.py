@@ -125,7 +125,7 @@ def doctor(path: Path) -> list[str]:
                 pos = 0
                 data = mcap.decompress(chunks[-1].compression, chunks[-1].data,
                                        chunks[-1].uncompressed_size, 'doctor')
-                for op_pos, op, body in mcap._records(data, 'doctor'):
+                for op_pos, _op, body in mcap._records(data, 'doctor'):
                     by_offset[op_pos] = body
                 del records, pos
                 for log_time, offset in rec.records:

@@ -1,1 +1,2 @@
-"""Scenarios, the offline closed-loop runner, the recorder and run orchestration, metrics and bag tools."""
+"""Running a scenario: scenarios, the compiled loop and batch engine, the offline runner, the
+node graph (orchestrator, recorder, live view), metrics and the run's results."""

@@ -15,8 +15,9 @@ missing (a run recorded with ``--record-exclude``, an external controller withou
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -37,15 +38,15 @@ class Plotted:
     fin_limit_deg: float = 30.0
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     return plt
 
 
-def _colors(n: int) -> list[Any]:
-    cycle = _pyplot().rcParams['axes.prop_cycle'].by_key().get('color', ['C0'])
+def colors_for(n: int) -> list[Any]:
+    cycle = pyplot().rcParams['axes.prop_cycle'].by_key().get('color', ['C0'])
     return [cycle[i % len(cycle)] for i in range(n)]
 
 
@@ -53,16 +54,16 @@ def _series(d: dict[str, np.ndarray], key: str, n: int) -> np.ndarray:
     return d.get(key, np.full(n, np.nan))
 
 
-def _save(fig: Any, path: Path, title: str) -> Path:
+def save_figure(fig: Any, path: Path, title: str) -> Path:
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return path
 
 
 def _subplots(nrows: int, height: float = 3.2) -> tuple[Any, list[Any]]:
-    fig, axes = _pyplot().subplots(nrows, 1, sharex=True, figsize=(9.0, 1.0 + height * nrows),
+    fig, axes = pyplot().subplots(nrows, 1, sharex=True, figsize=(9.0, 1.0 + height * nrows),
                                    squeeze=False)
     axes = list(axes[:, 0])
     for ax in axes:
@@ -101,7 +102,7 @@ def plot_tracking(runs: Sequence[Plotted], colors: list[Any], out: Path) -> Path
         ax.plot(p.run.t_s, np.degrees(pitch), color=col, lw=1.2, label=f'pitch φ: {p.label}')
     ax.set_ylabel('pitch [deg]')
     _legend(ax)
-    return _save(fig, out, 'Pitch tracking')
+    return save_figure(fig, out, 'Pitch tracking')
 
 
 def plot_error(runs: Sequence[Plotted], colors: list[Any], out: Path) -> Path:
@@ -115,7 +116,7 @@ def plot_error(runs: Sequence[Plotted], colors: list[Any], out: Path) -> Path:
     if not any(p.run.true_state and p.run.reference for p in runs):
         _note(ax, _missing(runs, {}, 'hsv/true_state or hsv/reference'))
     _legend(ax)
-    return _save(fig, out, 'Tracking error (true pitch)')
+    return save_figure(fig, out, 'Tracking error (true pitch)')
 
 
 def plot_fin(runs: Sequence[Plotted], colors: list[Any], out: Path) -> Path:
@@ -140,7 +141,7 @@ def plot_fin(runs: Sequence[Plotted], colors: list[Any], out: Path) -> Path:
     ax.margins(y=0.1)
     _legend(ax)
     limits = ', '.join(f'±{p.fin_limit_deg:g}°' for p in runs[:1])
-    return _save(fig, out, f'Fin: applied (solid) and commanded (dashed); limit {limits}')
+    return save_figure(fig, out, f'Fin: applied (solid) and commanded (dashed); limit {limits}')
 
 
 def plot_disturbance(runs: Sequence[Plotted], colors: list[Any], out: Path) -> Path:
@@ -159,7 +160,7 @@ def plot_disturbance(runs: Sequence[Plotted], colors: list[Any], out: Path) -> P
         _note(ax, _missing(runs, {}, 'hsv/eso/estimate'))
     _legend(ax)
     _legend(ax_err)
-    return _save(fig, out, 'ESO estimate f̂ against the true lumped disturbance f')
+    return save_figure(fig, out, 'ESO estimate f̂ against the true lumped disturbance f')
 
 
 def plot_adaptation(runs: Sequence[Plotted], colors: list[Any], out: Path
@@ -187,7 +188,8 @@ def plot_adaptation(runs: Sequence[Plotted], colors: list[Any], out: Path
             _note(ax, why)
     _legend(ax_eta)
     _legend(ax_gamma)
-    return _save(fig, out, 'Adaptive estimates of the backstepping law, eq. (26): change from '
+    return save_figure(fig, out, 'Adaptive estimates of the backstepping law, eq. (26): '
+                       'change from '
                            'the initial values'), shown
 
 
@@ -212,13 +214,13 @@ def plot_flight(runs: Sequence[Plotted], colors: list[Any], out: Path) -> Path:
     if not any(p.run.true_state for p in runs):
         _note(axes[0], _missing(runs, {}, 'hsv/true_state'))
     _legend(axes[0])
-    return _save(fig, out, 'Flight condition')
+    return save_figure(fig, out, 'Flight condition')
 
 
 def write_figures(runs: Sequence[Plotted], out_dir: Path) -> tuple[dict[str, Path], list[str]]:
     """Every figure into ``out_dir``; returns the paths and the runs with adaptive estimates."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    colors = _colors(len(runs))
+    colors = colors_for(len(runs))
     figs = {'tracking': plot_tracking(runs, colors, out_dir / 'tracking.png'),
             'error': plot_error(runs, colors, out_dir / 'error.png'),
             'fin': plot_fin(runs, colors, out_dir / 'fin.png'),

@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from hsv_bringup.metrics import DEG_PER_RAD, MetricsAcc, metrics_accumulate, metrics_init
 from hsv_controller import kernels as CK
 from hsv_controller.kernels import AdrcParams, BacksteppingParams, BacksteppingState
 from hsv_eso import kernels as EK
@@ -28,8 +29,6 @@ from hsv_msgs_py.kernels import B0Table, b0_radps2, njit
 from hsv_plant import kernels as PK
 from hsv_plant.kernels import PlantParams, PlantState
 from hsv_reference.kernels import ReferenceParams, reference_sample
-
-from hsv_bringup.metrics import DEG_PER_RAD, MetricsAcc, metrics_accumulate, metrics_init
 
 try:
     from numba import prange as numba_prange
@@ -233,12 +232,21 @@ def run_batch(lps, env_every, n_windows):
     env = np.zeros((n, n_windows))
     no_trace = np.zeros((0, N_TRACE))
     for i in numba_prange(n):
-        lp = lps[i]
+        lp = lps[np.int64(i)]   # prange counts in uint64; typed lists index in int64
         ls, st = run_loop(lp, loop_init(lp), lp.final_step, no_trace, env[i], env_every)
         _acc_row(ls.acc, accs[i])
         status[i] = st
         done[i] = ls.next_k
     return accs, status, done, env
+
+
+def batch_list(lps):
+    """The ``numba.typed.List`` of :class:`LoopParams` that :func:`run_batch` takes."""
+    from numba.typed import List
+    out = List()
+    for lp in lps:
+        out.append(lp)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -251,8 +259,11 @@ def compile_loop(plant_cfg, reference_cfg, eso_cfg, controller_cfg, trim_point=N
     graph gets as ROS parameters), so both run the same numbers. ``trim_point`` may pass the
     plant's trim in if it was solved already."""
     from hsv_controller.adrc import compile_adrc, load_adrc_gains
-    from hsv_controller.backstepping import (BacksteppingConfig, backstepping_init,
-                                             compile_backstepping)
+    from hsv_controller.backstepping import (
+        BacksteppingConfig,
+        backstepping_init,
+        compile_backstepping,
+    )
     from hsv_eso.eso import eso_gains, init_code
     from hsv_msgs_py.b0 import compile_b0
     from hsv_msgs_py.kernels import as_float_array

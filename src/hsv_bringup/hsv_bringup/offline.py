@@ -1,4 +1,5 @@
-"""Offline closed loop: the whole run in one process, on the compiled loop (:mod:`hsv_bringup.loop`).
+"""Offline closed loop: the whole run in one process, on the compiled loop
+(:mod:`hsv_bringup.loop`).
 
 The same kernels the nodes call, in the loop's causal order, from the same node
 configurations (:func:`hsv_bringup.scenario.node_configs`); the run's trace is written to a run
@@ -14,21 +15,20 @@ import dataclasses
 import math
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import yaml
 
 from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY, RunBagWriter, RunData
+from hsv_bringup import loop as L
+from hsv_bringup.metrics import Metrics, metrics_from_acc
+from hsv_bringup.scenario import Scenario, loop_nodes, node_configs, parameters_yaml, run_info
 from hsv_controller.core import INTERNALS_FIELDS, LAWS, describe_law
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import ConfigError
 from hsv_plant.dynamics import status_message
-
-from hsv_bringup import loop as L
-from hsv_bringup.metrics import Metrics, metrics_from_acc
-from hsv_bringup.scenario import Scenario, loop_nodes, node_configs, parameters_yaml, run_info
 
 SEGMENT_SAMPLES = 100_000        # the loop runs in segments: progress and Ctrl-C between them
 
@@ -157,10 +157,19 @@ def simulate(scenario: Scenario, controller: str, bag_path: Path | str | None,
     if bag_path is not None:
         write_bag(run, bag_path)
     if run.failure is not None:
-        raise LoopFailure(run.failure + (f' (bag closed up to t = '
-                                         f'{T.seconds(int(run.t_ns[-1])) if run.samples else 0:.2f} s)'
+        t_end = T.seconds(int(run.t_ns[-1])) if run.samples else 0.0
+        raise LoopFailure(run.failure + (f' (bag closed up to t = {t_end:.2f} s)'
                                          if bag_path is not None else ''))
     return run
+
+
+def write_run_dir(run: OfflineRun, run_dir: Path) -> str:
+    """An offline run's directory (bag, scenario.yaml, metrics.json/md) in ``run_dir`` (new
+    or empty); returns the printed results."""
+    from hsv_bringup.results import report, write_run_files
+    bag = write_bag(run, run_dir / 'bag')
+    write_run_files(run_dir, run.scenario)
+    return report(run_dir, run_data(run), run.info, run.metrics, bag)
 
 
 def build_parser(prog: str) -> argparse.ArgumentParser:

@@ -16,7 +16,7 @@
   completion, the bag's state.
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
-    import hsv_msgs_py.quiet_start         # noqa: F401
+    import hsv_msgs_py.quiet_start  # noqa: F401
 
 import signal
 import struct
@@ -28,14 +28,20 @@ import yaml
 from std_msgs.msg import String
 
 from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY, RunBagWriter
+from hsv_bringup.recording import RecorderConfig, silent_topic
 from hsv_msgs_py import status
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.rosnode import (EXIT_CONFIG, EXIT_WATCHDOG, HsvNode, NodeFailure, ReadyGate,
-                                 declare_config, run_node)
+from hsv_msgs_py.rosnode import (
+    EXIT_CONFIG,
+    EXIT_WATCHDOG,
+    HsvNode,
+    NodeFailure,
+    ReadyGate,
+    declare_config,
+    run_node,
+)
 from hsv_plant.kernels import validity_mask
 from hsv_plant.vehicle import BOX_NAMES, FIT_BOX, validity_text
-
-from hsv_bringup.recording import RecorderConfig, silent_topic
 
 _NEVER = -1
 
@@ -113,7 +119,7 @@ class Recorder(HsvNode):
             n -= 1
         return n
 
-    def _writer_for(self, topic: str):  # noqa: ANN202
+    def _writer_for(self, topic: str):
         @self.guard
         def receive(raw: bytes) -> None:
             t_ns = T.stamp_of(raw)
@@ -220,7 +226,7 @@ class Recorder(HsvNode):
             self.outcome = f'failed: {message}'
             try:
                 self.end_pub.publish(String(data=self.outcome))
-            except Exception:             # noqa: BLE001 - the context may be shutting down
+            except Exception:
                 pass
         super().fail(message, code)
 
@@ -235,7 +241,7 @@ class Recorder(HsvNode):
         information can lag the endpoint's discovery)."""
         try:
             infos = self.get_publishers_info_by_topic(self.subs[T.FIN_CMD.name].topic_name)
-        except Exception:                 # noqa: BLE001 - the graph may be shutting down
+        except Exception:
             return
         names = sorted({(i.node_namespace.rstrip('/') + '/' + i.node_name) for i in infos
                         if 'UNKNOWN' not in i.node_name})

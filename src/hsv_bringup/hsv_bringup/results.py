@@ -15,7 +15,6 @@ from typing import Any
 import yaml
 
 from hsv_bag.runbag import RUN_KEY, RunData
-
 from hsv_bringup.metrics import Metrics, compute_metrics, format_table
 
 PAPER_DISTURBANCE_NM = 2e3   # the paper's M_gz amplitude

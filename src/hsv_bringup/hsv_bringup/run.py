@@ -27,15 +27,22 @@ from typing import Any
 
 import yaml
 
-from hsv_msgs_py import topics as T
-from hsv_msgs_py.config import ConfigError
-from hsv_msgs_py.rosenv import DOMAIN_ID_ALLOWED, check_domain_id, ignore_stop_signals
-
 from hsv_bringup.offline import build_parser, overrides
 from hsv_bringup.recording import RecorderConfig
 from hsv_bringup.results import RunDirError, prepare_run_dir, write_run_files
-from hsv_bringup.scenario import (CONTROLLERS, NodeConfigs, Scenario, load_scenario, loop_nodes,
-                                  node_configs, parameters_yaml, run_info)
+from hsv_bringup.scenario import (
+    CONTROLLERS,
+    NodeConfigs,
+    Scenario,
+    load_scenario,
+    loop_nodes,
+    node_configs,
+    parameters_yaml,
+    run_info,
+)
+from hsv_msgs_py import topics as T
+from hsv_msgs_py.config import ConfigError
+from hsv_msgs_py.rosenv import DOMAIN_ID_ALLOWED, check_domain_id, ignore_stop_signals
 
 NODE_MODULES = {'recorder': 'hsv_bringup.recorder', 'reference': 'hsv_reference.node',
                 'eso': 'hsv_eso.node', 'controller': 'hsv_controller.node',
@@ -104,7 +111,7 @@ class Interrupted(Exception):
     pass
 
 
-def _node_target(role: str, params: Path):  # noqa: ANN202
+def _node_target(role: str, params: Path):
     """What a forked child runs: the node's process main with the run's parameter file."""
     import importlib
 
@@ -156,7 +163,10 @@ class GraphRun:
         if always or not self.opts.quiet:
             print(f'hsv-run: {text}', file=sys.stderr, flush=True)
 
-    def run(self) -> int:
+    def run(self, restore_signals: bool = True) -> int:
+        """Start, watch, stop, report. The command-line entry leaves SIGINT/SIGTERM ignored
+        once stopping began (``restore_signals`` False): a late Ctrl-C or a supervisor's
+        SIGINT reaching the exiting process must not turn exit code 130 into a traceback."""
         from hsv_msgs_py.supervisor import Supervisor
 
         roles = [r for r in START_ORDER if r in self.nodes]
@@ -189,10 +199,11 @@ class GraphRun:
                 sup.shutdown(*STOP_WAIT_S)   # not interrupt it or the results below
                 self.log_problems(sup)
                 sup.close()
+            return self.finish(code)     # still ignoring: the report is part of stopping
         finally:
             for s, h in old.items():
-                signal.signal(s, h)
-        return self.finish(code)
+                if restore_signals:
+                    signal.signal(s, h)
 
     def watch(self, sup: Any) -> int:
         recorder = sup.processes['recorder']
@@ -393,7 +404,7 @@ def main(argv: list[str] | None = None) -> int:
 
     domain = choose_domain(args.domain_id)
     write_run_files(run_dir, scenario)
-    code = GraphRun(scenario, args.controller, run_dir, domain, opts).run()
+    code = GraphRun(scenario, args.controller, run_dir, domain, opts).run(restore_signals=False)
     if code == 0 and args.plot:
         from hsv_bringup.figures import plot_run_dir
         for path in plot_run_dir(run_dir):

@@ -8,23 +8,31 @@ observer, ...), the same for the offline runner and for the node graph.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
+from collections.abc import Iterable, Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import yaml
 
-from hsv_msgs_py.config import (ConfigError, flatten, from_mapping, param, parse_override,
-                                to_mapping)
-from hsv_msgs_py.config import validate
 from hsv_controller.adrc import AdrcConfig
 from hsv_controller.backstepping import BacksteppingConfig
 from hsv_controller.core import LAWS, ControllerNodeConfig
 from hsv_eso.core import EsoNodeConfig
 from hsv_eso.eso import EsoConfig
+from hsv_msgs_py.config import (
+    ConfigError,
+    flatten,
+    from_mapping,
+    param,
+    parse_override,
+    to_mapping,
+    validate,
+)
 from hsv_plant.core import PlantNodeConfig
 from hsv_plant.dynamics import PlantConfig
 from hsv_plant.schedule import DesignConfig, DesignSchedule
@@ -129,11 +137,33 @@ def load_scenario(name_or_path: str, overrides: Iterable[str] = ()) -> Scenario:
     for text in overrides:
         key, value = parse_override(text)
         _set(data, key, value)
+    return scenario_of(data, where)
+
+
+def scenario_of(data: dict[str, Any], where: str = 'scenario',
+                values: Mapping[str, Any] | None = None) -> Scenario:
+    """The validated scenario of a mapping as a scenario file holds it, with dotted keys of
+    ``values`` set on a copy (a campaign's draws: no YAML parsed per run). The design start
+    is filled from ``initial`` *before* the values are set: a drawn initial altitude or speed
+    moves the plant, never the controller's design (it stays the scenario's nominal one)."""
+    data = copy.deepcopy(data)
     _design_defaults_from_initial(data)
+    for key, value in (values or {}).items():
+        _set(data, key, value)
     try:
         return from_mapping(Scenario, data)
     except ConfigError as exc:
         raise ConfigError(f'scenario {where}: {exc}') from None
+
+
+def scenario_mapping(name_or_path: str, overrides: Iterable[str] = ()) -> tuple[dict[str, Any],
+                                                                                 str]:
+    """The raw mapping of a scenario with overrides applied, and where it came from."""
+    data, where = _read_yaml(name_or_path)
+    for text in overrides:
+        key, value = parse_override(text)
+        _set(data, key, value)
+    return data, where
 
 
 @dataclasses.dataclass(frozen=True)

@@ -17,8 +17,14 @@ import pytest
 
 from hsv_bag.runbag import load_run
 from hsv_bringup import loop as L
-from hsv_bringup.metrics import (MetricsAcc, metrics_accumulate, metrics_from_acc,
-                                 metrics_init, metrics_of_arrays, metrics_values)
+from hsv_bringup.metrics import (
+    MetricsAcc,
+    metrics_accumulate,
+    metrics_from_acc,
+    metrics_init,
+    metrics_of_arrays,
+    metrics_values,
+)
 from hsv_bringup.offline import run_data, run_trace, write_bag
 from hsv_bringup.results import metrics_of
 from hsv_bringup.scenario import load_scenario, node_configs
@@ -170,14 +176,6 @@ def test_metric_definitions_by_hand():
     assert m.outside_fit_box == () and not m.failed and m.samples == 3
 
 
-def _batch_list(lps):
-    from numba.typed import List
-    out = List()
-    for lp in lps:
-        out.append(lp)
-    return out
-
-
 def test_batch_metrics_equal_the_offline_runners_exactly():
     runs = []
     for m, j, ctrl in ((0.8, 1.2, 'backstepping'), (1.2, 0.8, 'backstepping'),
@@ -188,7 +186,7 @@ def test_batch_metrics_equal_the_offline_runners_exactly():
         runs.append((run_trace(s, ctrl), L.compile_loop(c.plant, c.reference, c.eso,
                                                         c.controller, c.trim_point)))
     lps = [lp for _r, lp in runs]
-    accs, status, done, env = L.run_batch(_batch_list(lps), 100, 21)
+    accs, status, done, env = L.run_batch(L.batch_list(lps), 100, 21)
     assert list(status) == [0, 0, 0] and list(done) == [lp.final_step + 1 for lp in lps]
     for (run, lp), row, w in zip(runs, accs, env):
         m = metrics_from_acc(L.acc_of_row(row), T.seconds(lp.sample_time_ns))
@@ -198,7 +196,7 @@ def test_batch_metrics_equal_the_offline_runners_exactly():
     # Threads and run order change nothing.
     numba.set_num_threads(1)
     try:
-        one = L.run_batch(_batch_list(lps[::-1]), 100, 21)
+        one = L.run_batch(L.batch_list(lps[::-1]), 100, 21)
     finally:
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     assert np.array_equal(one[0][::-1], accs, equal_nan=True)
@@ -207,7 +205,7 @@ def test_batch_metrics_equal_the_offline_runners_exactly():
 
 def test_mixed_laws_in_one_batch():
     lps = [_lp(controller=c)[2] for c in ('backstepping', 'adrc')]
-    accs, status, _done, _env = L.run_batch(_batch_list(lps), 100, 0)
+    accs, status, _done, _env = L.run_batch(L.batch_list(lps), 100, 0)
     for lp, row in zip(lps, accs):
         ls, _st, _tr = _trace(lp)
         assert _same(L.acc_of_row(row), ls.acc)

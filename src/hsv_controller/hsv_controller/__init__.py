@@ -1,4 +1,5 @@
-"""Adaptive backstepping (eqs. 21-26) and ADRC (eq. 36) pitch laws, GA gain tuning, and the controller node.
+"""Adaptive backstepping (eqs. 21-26) and ADRC (eq. 36) pitch laws, gain tuning, and the
+controller node.
 
 ROS-free math: :mod:`hsv_controller.backstepping` (eqs. 21-26, bounded adaptation),
 :mod:`hsv_controller.adrc` (eq. 36, 'standard' and 'printed' forms), :mod:`hsv_controller.gains`

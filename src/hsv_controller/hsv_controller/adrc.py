@@ -21,12 +21,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-from hsv_msgs_py.config import ConfigError, param, validate
-from hsv_msgs_py.kernels import as_float_array
-
 from hsv_controller import kernels as K
 from hsv_controller.gains import SHIPPED_TABLES, GainTable, load_gain_table
 from hsv_controller.kernels import AdrcOutput, AdrcParams
+from hsv_msgs_py.config import ConfigError, param, validate
+from hsv_msgs_py.kernels import as_float_array
 
 __all__ = ['AdrcConfig', 'AdrcOutput', 'AdrcParams', 'compile_adrc', 'adrc_command',
            'load_adrc_gains']

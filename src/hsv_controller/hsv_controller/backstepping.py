@@ -54,10 +54,9 @@ import dataclasses
 import functools
 import math
 
-from hsv_msgs_py.config import ConfigError, param, validate
-
 from hsv_controller import kernels as K
 from hsv_controller.kernels import BacksteppingOutput, BacksteppingParams, BacksteppingState
+from hsv_msgs_py.config import ConfigError, param, validate
 
 __all__ = ['BacksteppingConfig', 'BacksteppingState', 'BacksteppingOutput', 'BacksteppingParams',
            'compile_backstepping', 'backstepping_init', 'backstepping_command',

@@ -11,13 +11,11 @@ from __future__ import annotations
 import dataclasses
 from typing import NamedTuple
 
-from hsv_msgs_py import topics as T
-from hsv_msgs_py.config import param, validate
-
 from hsv_controller import kernels as K
 from hsv_controller.adrc import AdrcConfig, compile_adrc, load_adrc_gains
-from hsv_controller.backstepping import (BacksteppingConfig, backstepping_init,
-                                         compile_backstepping)
+from hsv_controller.backstepping import BacksteppingConfig, backstepping_init, compile_backstepping
+from hsv_msgs_py import topics as T
+from hsv_msgs_py.config import param, validate
 
 LAWS = ('backstepping', 'adrc')
 

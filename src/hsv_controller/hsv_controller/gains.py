@@ -23,10 +23,12 @@ Shipped tables (``hsv_controller/gains/``): ``paper`` = paper_table1.yaml (Table
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from hsv_msgs_py.config import ConfigError
 from hsv_msgs_py.kernels import as_float_array, interp_clamped
@@ -130,10 +132,21 @@ def gain_table_from_mapping(mapping: Mapping[str, Any], source: str = 'gain tabl
 
 
 def load_gain_table(name_or_path: str | os.PathLike) -> GainTable:
-    """Load 'paper', 'tuned' or a YAML file path; errors name the file."""
+    """Load 'paper', 'tuned' or a YAML file path; errors name the file. A file is parsed once
+    per content version (a campaign loads the same table for every run)."""
+    path = resolve_gain_table_path(name_or_path)
+    try:
+        st = path.stat()
+    except OSError as exc:
+        raise ConfigError(f'gain table {os.fspath(path)}: cannot read ({exc.strerror})') from None
+    return _parse_gain_table(os.fspath(path), st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=32)
+def _parse_gain_table(path_text: str, _mtime_ns: int, _size: int) -> GainTable:
     import yaml
 
-    path = resolve_gain_table_path(name_or_path)
+    path = Path(path_text)
     try:
         text = path.read_text(encoding='utf-8')
     except OSError as exc:

@@ -6,16 +6,15 @@ Outputs stamped t_k: ``hsv/fin_cmd`` (for [t_k, t_k+1]) and ``hsv/controller/int
 Parameter ``law`` selects the law; both run through :class:`~hsv_controller.core.ControllerCore`.
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
-    import hsv_msgs_py.quiet_start         # noqa: F401
+    import hsv_msgs_py.quiet_start  # noqa: F401
 
 import sys
 
 from sensor_msgs.msg import JointState
 
+from hsv_controller.core import ControllerCore, ControllerNodeConfig
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.rosnode import HsvNode, LoopInputs, ReadyGate, declare_config, loop_qos, run_node
-
-from hsv_controller.core import ControllerCore, ControllerNodeConfig
 
 
 class ControllerNode(HsvNode):

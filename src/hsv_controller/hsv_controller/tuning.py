@@ -69,15 +69,15 @@ import datetime
 import math
 import sys
 import time
-from typing import Any, NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from hsv_eso.eso import EsoConfig, EsoState, eso_gains
-from hsv_msgs_py.config import param, validate
-
 from hsv_controller import kernels as K
 from hsv_controller.gains import GainTable, load_gain_table, save_gain_table
+from hsv_eso.eso import EsoConfig, EsoState, eso_gains
+from hsv_msgs_py.config import param, validate
 
 __all__ = ['PitchModel', 'TuningConfig', 'StepMetrics', 'PointResult', 'prepare',
            'step_metrics', 'tuning_cost', 'closed_loop_matrix', 'spectral_radius',
@@ -111,7 +111,7 @@ class PitchModel:
             raise ValueError(f'PitchModel.a4 = {self.a4!r} must be > 0 (positive fin, nose-up)')
 
     @classmethod
-    def from_coefficients(cls, coeffs: Any) -> 'PitchModel':
+    def from_coefficients(cls, coeffs: Any) -> PitchModel:
         """From any object with attributes a1..a7 (e.g. hsv_plant's LinearCoefficients)."""
         return cls(**{k: float(getattr(coeffs, k, 0.0))
                       for k in ('a1', 'a2', 'a4', 'a5', 'a6', 'a3', 'a7')})
@@ -367,7 +367,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         points.append({'t_s': t, **dataclasses.asdict(m), 'cost': r.cost,
                        'table1_cost': pc,
                        'spectral_radius': spectral_radius(p, r.kp, r.kd), 'nfev': r.nfev})
-    date = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')
+    date = datetime.datetime.now(datetime.UTC).strftime('%Y-%m-%d %H:%M UTC')
     command = 'hsv-tune-adrc ' + ' '.join(
         ['--out', args.out, '--seed', str(args.seed), '--maxiter', str(args.maxiter),
          '--popsize', str(args.popsize)])

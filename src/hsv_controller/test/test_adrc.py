@@ -11,16 +11,31 @@ import math
 import numpy as np
 import pytest
 
-from hsv_msgs_py.config import ConfigError, from_mapping
 from hsv_controller import kernels as K
 from hsv_controller.adrc import AdrcConfig, adrc_command, compile_adrc, load_adrc_gains
-from hsv_controller.backstepping import (BacksteppingConfig, backstepping_command,
-                                         backstepping_init, backstepping_update)
-from hsv_controller.core import (ADRC_FIELDS, BACKSTEPPING_FIELDS, INTERNALS_FIELDS,
-                                 ControllerCore, ControllerNodeConfig, ControllerOutput,
-                                 describe_law)
-from hsv_controller.gains import (GainTable, gain_table_from_mapping, load_gain_table,
-                                  save_gain_table, shipped_table_path)
+from hsv_controller.backstepping import (
+    BacksteppingConfig,
+    backstepping_command,
+    backstepping_init,
+    backstepping_update,
+)
+from hsv_controller.core import (
+    ADRC_FIELDS,
+    BACKSTEPPING_FIELDS,
+    INTERNALS_FIELDS,
+    ControllerCore,
+    ControllerNodeConfig,
+    ControllerOutput,
+    describe_law,
+)
+from hsv_controller.gains import (
+    GainTable,
+    gain_table_from_mapping,
+    load_gain_table,
+    save_gain_table,
+    shipped_table_path,
+)
+from hsv_msgs_py.config import ConfigError, from_mapping
 
 # Arithmetic of a few float operations: only rounding separates code from hand computation.
 ROUNDING_TOL = 1e-12

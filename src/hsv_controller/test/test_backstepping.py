@@ -12,12 +12,17 @@ import math
 
 import pytest
 
-from hsv_msgs_py.config import ConfigError, from_mapping
 from hsv_controller import kernels as K
-from hsv_controller.backstepping import (BacksteppingConfig, BacksteppingState,
-                                         backstepping_command, backstepping_init,
-                                         backstepping_update, compile_backstepping,
-                                         gamma_escape_time_s)
+from hsv_controller.backstepping import (
+    BacksteppingConfig,
+    BacksteppingState,
+    backstepping_command,
+    backstepping_init,
+    backstepping_update,
+    compile_backstepping,
+    gamma_escape_time_s,
+)
+from hsv_msgs_py.config import ConfigError, from_mapping
 
 # Arithmetic of a few float operations: only rounding separates code from hand computation.
 ROUNDING_TOL = 1e-12

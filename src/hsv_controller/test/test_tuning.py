@@ -16,11 +16,25 @@ import numpy as np
 import pytest
 
 from hsv_controller.gains import load_gain_table, shipped_table_path
-from hsv_controller.tuning import (DIVERGED_COST, PAPER_FEATURE_TIMES_S, PitchModel,
-                                   TuningConfig, closed_loop_matrix, main, model_from_meta,
-                                   plant_models, prepare, spectral_radius, step_metrics,
-                                   table_costs, tune_point, tune_table, tuning_cost,
-                                   tuning_costs, _loop_step)
+from hsv_controller.tuning import (
+    DIVERGED_COST,
+    PAPER_FEATURE_TIMES_S,
+    PitchModel,
+    TuningConfig,
+    _loop_step,
+    closed_loop_matrix,
+    main,
+    model_from_meta,
+    plant_models,
+    prepare,
+    spectral_radius,
+    step_metrics,
+    table_costs,
+    tune_point,
+    tune_table,
+    tuning_cost,
+    tuning_costs,
+)
 from hsv_eso.eso import EsoState
 from hsv_plant.linearize import linear_coefficients
 from hsv_plant.trim import trim
@@ -65,8 +79,8 @@ def test_state_space_and_exact_zoh():
     # a3 term: Δφ̈ gains a3 (Δφ̇ − Δθ̇); a7 puts the fin into Δθ̇
     a, b = PitchModel(a1=-0.1, a2=0.3, a4=2.8, a5=0.01, a6=0.04, a3=0.5, a7=0.2).state_space()
     theta_dot = np.array([0.04, 0, -0.03])
-    assert np.allclose(a[1], np.array([0.3, -0.1, -0.3]) + 0.5 * (np.array([0, 1, 0])
-                                                                  - theta_dot), atol=STATE_SPACE_TOL)
+    expected = np.array([0.3, -0.1, -0.3]) + 0.5 * (np.array([0, 1, 0]) - theta_dot)
+    assert np.allclose(a[1], expected, atol=STATE_SPACE_TOL)
     assert np.allclose(b, [0, 2.8 - 0.5 * 0.2, 0.2], atol=STATE_SPACE_TOL)
 
 

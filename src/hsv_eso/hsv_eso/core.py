@@ -13,12 +13,11 @@ from __future__ import annotations
 import dataclasses
 from typing import NamedTuple
 
+from hsv_eso.eso import EsoConfig, eso_gains, eso_init, eso_update
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.b0 import B0Config, compile_b0
 from hsv_msgs_py.config import param, validate
 from hsv_msgs_py.kernels import b0_radps2
-
-from hsv_eso.eso import EsoConfig, eso_gains, eso_init, eso_update
 
 
 @dataclasses.dataclass(frozen=True)

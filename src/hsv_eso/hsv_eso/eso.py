@@ -61,11 +61,18 @@ import math
 
 import numpy as np
 
-from hsv_msgs_py.config import ConfigError, param, validate
-
-from hsv_eso.kernels import (FORM_EULER, FORM_ZOH_CURRENT, INIT_MEASUREMENT, INIT_ZERO,
-                             STATUS_OK, EsoGains, EsoState, eso_step)
+from hsv_eso.kernels import (
+    FORM_EULER,
+    FORM_ZOH_CURRENT,
+    INIT_MEASUREMENT,
+    INIT_ZERO,
+    STATUS_OK,
+    EsoGains,
+    EsoState,
+    eso_step,
+)
 from hsv_eso.kernels import eso_init as _eso_init_kernel
+from hsv_msgs_py.config import ConfigError, param, validate
 
 __all__ = ['EsoConfig', 'EsoState', 'EsoGains', 'eso_gains', 'eso_init', 'eso_step',
            'eso_update', 'error_matrix', 'error_poles', 'design_pole', 'spectral_radius',

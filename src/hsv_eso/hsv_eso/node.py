@@ -5,17 +5,15 @@ when b0 comes from the live flight condition, ``hsv/true_state`` (its dynamic pr
 Output stamped t_k: ``hsv/eso/estimate`` (:class:`~hsv_eso.core.EsoCore`).
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
-    import hsv_msgs_py.quiet_start         # noqa: F401
+    import hsv_msgs_py.quiet_start  # noqa: F401
 
 import sys
 
 from sensor_msgs.msg import JointState
 
-from hsv_msgs_py import topics as T
-from hsv_msgs_py.rosnode import (HsvNode, ReadyGate, StampSync, declare_config, loop_qos,
-                                 run_node)
-
 from hsv_eso.core import EsoCore, EsoNodeConfig
+from hsv_msgs_py import topics as T
+from hsv_msgs_py.rosnode import HsvNode, ReadyGate, StampSync, declare_config, loop_qos, run_node
 
 
 class EsoNode(HsvNode):

@@ -12,12 +12,24 @@ import math
 import numpy as np
 import pytest
 
-from hsv_msgs_py.config import ConfigError, from_mapping
 from hsv_eso import kernels as EK
 from hsv_eso.core import EsoCore, EsoNodeConfig, EsoOutput
-from hsv_eso.eso import (EsoConfig, EsoState, design_pole, error_matrix, error_poles, eso_gains,
-                         eso_init, eso_step, eso_update, form_code, init_code, spectral_radius)
+from hsv_eso.eso import (
+    EsoConfig,
+    EsoState,
+    design_pole,
+    error_matrix,
+    error_poles,
+    eso_gains,
+    eso_init,
+    eso_step,
+    eso_update,
+    form_code,
+    init_code,
+    spectral_radius,
+)
 from hsv_msgs_py.b0 import B0Config, compile_b0
+from hsv_msgs_py.config import ConfigError, from_mapping
 from hsv_msgs_py.kernels import b0_radps2
 
 FORMS = ('zoh_current', 'euler')
@@ -141,7 +153,7 @@ def test_zoh_constant_disturbance_exact_with_varying_input():
     u_seq = rng.uniform(-0.5, 0.5, size=2001)
     u = lambda k: float(u_seq[k])  # noqa: E731 - a new applied fin every sample
     rows = _run(_config('zoh_current'), 2000, u_plant=u, d_const=D_SCALED)
-    for t, y, v, f, s in rows[1000:]:  # after 10 s: the k² β^k transient is < 1e-15
+    for _t, y, v, f, s in rows[1000:]:  # after 10 s: the k² β^k transient is < 1e-15
         assert abs(s.f_hat_radps2 - f) < EXACT_TOL
         assert abs(s.x1_hat_rad - y) < EXACT_TOL
         assert abs(s.x2_hat_radps - v) < EXACT_TOL

@@ -1,1 +1,3 @@
-"""Topic contract (names, standard message types, QoS, conversions) and shared ROS-free config helpers for the HSV pitch autopilot."""
+"""The shared layer of the HSV pitch autopilot: the topic contract (names, standard message
+types, QoS, codecs), validated configuration, the kernels several packages share, the ROS node
+base, the environment rules and the process supervisor."""

@@ -15,7 +15,7 @@ the bag writer encode them here.
 from __future__ import annotations
 
 import struct
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

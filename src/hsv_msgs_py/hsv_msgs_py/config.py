@@ -16,12 +16,15 @@ config; the math reads radians through properties of the dataclass.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import typing
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 __all__ = ['ConfigError', 'param', 'validate', 'from_mapping', 'to_mapping', 'flatten',
-           'from_flat', 'FieldSpec', 'parse_override', 'strictly_increasing', 'flatten_mapping']
+           'from_flat', 'FieldSpec', 'parse_override', 'strictly_increasing', 'flatten_mapping',
+           'field_spec', 'check_value']
 
 
 class ConfigError(ValueError):
@@ -78,8 +81,9 @@ def strictly_increasing(name: str, values: Any) -> None:
                               f'{values[i]!r} after {values[i - 1]!r}')
 
 
+@functools.cache
 def _field_types(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+    return typing.get_type_hints(cls)   # evaluating the annotations costs ~0.1 ms a class
 
 
 def _check_number(path: str, value: Any, spec: FieldSpec) -> None:
@@ -145,6 +149,43 @@ def _coerce(path: str, hint: Any, value: Any) -> Any:
         (item_hint, *_rest) = typing.get_args(hint)
         return tuple(float(v) if item_hint is float and isinstance(v, int)
                      and not isinstance(v, bool) else v for v in value)
+    return value
+
+
+def field_spec(cls: type, key: str) -> tuple[Any, FieldSpec]:
+    """(type, :class:`FieldSpec`) of the leaf ``a.b.c`` of the config dataclass ``cls``;
+    an unknown key is a :class:`ConfigError` naming the keys allowed at that level."""
+    node, done = cls, []
+    for part in key.split('.'):
+        if not dataclasses.is_dataclass(node):
+            raise ConfigError(f'unknown key {key}: {".".join(done)} is a value, not a section')
+        fields = {f.name: f for f in dataclasses.fields(node) if f.init}
+        if part not in fields:
+            where = '.'.join(done) + '.' if done else ''
+            raise ConfigError(f'unknown key {where}{part}: allowed keys here are '
+                              + ', '.join(fields))
+        hint, spec = _field_types(node)[part], fields[part].metadata.get('spec')
+        node = hint
+        done.append(part)
+    if dataclasses.is_dataclass(node) or spec is None:
+        raise ConfigError(f'{key} is a section, not a value')
+    return node, spec
+
+
+def check_value(path: str, hint: Any, spec: FieldSpec, value: Any) -> Any:
+    """``value`` coerced to the field's type and checked against its spec (the checks of
+    :func:`validate`, for one value); raises :class:`ConfigError`."""
+    value = _coerce(path, hint, value)
+
+    @dataclasses.dataclass(frozen=True)
+    class _One:
+        v: Any = dataclasses.field(metadata={'spec': spec})
+    _One.__annotations__['v'] = hint
+    try:
+        validate(_One(value))
+    except ConfigError as exc:
+        raise ConfigError(str(exc).replace('v = ', f'{path} = ', 1)
+                          .replace('v[', f'{path}[', 1)) from None
     return value
 
 

@@ -28,8 +28,10 @@ import numpy as np
 
 try:
     import numba as _numba
-except ImportError:  # pragma: no cover - numba is a pinned dependency; this is for tooling
-    _numba = None
+except ImportError as exc:  # numba is pinned (requirements.lock): never run uncompiled unasked
+    raise ImportError('numba is not installed: run scripts/bootstrap.sh (or pip install the '
+                      'versions in requirements.lock); NUMBA_DISABLE_JIT=1 runs the kernels '
+                      'as plain Python') from exc
 
 __all__ = ['njit', 'interp_clamped', 'B0Table', 'b0_radps2', 'as_float_array',
            'B0_SCHEDULE', 'B0_LIVE']
@@ -42,9 +44,6 @@ def njit(fn=None, **options):
         raise ValueError('fastmath is not allowed: kernels must be reproducible bit for bit')
 
     def wrap(f):
-        if _numba is None:  # pragma: no cover
-            f.py_func = f
-            return f
         return _numba.njit(**opts)(f)
     return wrap if fn is None else wrap(fn)
 

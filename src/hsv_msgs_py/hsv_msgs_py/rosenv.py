@@ -26,8 +26,9 @@ from __future__ import annotations
 import fcntl
 import os
 import signal
+from collections.abc import Mapping
 from pathlib import Path
-from typing import IO, Mapping
+from typing import IO
 
 __all__ = ['PROFILE_OVERRIDE_VAR', 'DOMAIN_ID_RANGE', 'LOCK_DIR', 'FIXED_VARIABLES',
            'PROFILE_VARIABLES', 'REMOVED_VARIABLES', 'fastdds_profile_path',
@@ -126,6 +127,9 @@ def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> di
     return env
 
 
+_allocations = 0
+
+
 def allocate_domain_id() -> int:
     """Reserve a domain id no other process (or earlier call) holds, and return it.
 
@@ -135,8 +139,14 @@ def allocate_domain_id() -> int:
     they run inside the parent's reservation. ``scripts/ros_env.sh`` takes the same locks.
     """
     LOCK_DIR.mkdir(exist_ok=True)
-    # Start at a pid-dependent id so parallel runners rarely probe the same files.
-    start = os.getpid() % len(DOMAIN_ID_RANGE)
+    # Start at a pid-dependent id so parallel runners rarely probe the same files, and move on
+    # with every call: a process running graph after graph (the tests, a campaign's reruns)
+    # never takes the id it just gave back. A node killed on that domain may have left its
+    # Fast DDS shared-memory ports in a state that stalls the next participant opening them
+    # (seen: steps slowed to ~0.2 s, then a watchdog trip, in the run after a SIGKILL).
+    global _allocations
+    start = (os.getpid() + 37 * _allocations) % len(DOMAIN_ID_RANGE)
+    _allocations += 1
     for offset in range(len(DOMAIN_ID_RANGE)):
         domain_id = DOMAIN_ID_RANGE[(start + offset) % len(DOMAIN_ID_RANGE)]
         if domain_id in _held_locks:

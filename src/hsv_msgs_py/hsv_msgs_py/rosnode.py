@@ -16,21 +16,26 @@ import dataclasses
 import sys
 import time
 import typing
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rcl_interfaces.msg import ParameterType
 
 from hsv_msgs_py import config as C
 from hsv_msgs_py import status
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.rosenv import ignore_stop_signals
-
-from hsv_msgs_py.status import (EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED,  # noqa: E402,F401
-                                EXIT_LOOP, EXIT_OK, EXIT_WATCHDOG)
+from hsv_msgs_py.status import (  # noqa: F401
+    EXIT_CONFIG,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_LOOP,
+    EXIT_OK,
+    EXIT_WATCHDOG,
+)
 
 
 class NodeFailure(RuntimeError):
@@ -231,6 +236,11 @@ class HsvNode(Node):
                 self.fail(str(exc), exc.code)
             except (T.LoopDataError, ValueError) as exc:
                 self.fail(str(exc), EXIT_LOOP)
+            except Exception:
+                if self.context.ok():
+                    raise
+                # Ctrl-C shut the context down while this callback ran: its publish fails
+                # ("publisher's context is invalid"). That is the external shutdown.
         return wrapped
 
     def poll(self) -> None:

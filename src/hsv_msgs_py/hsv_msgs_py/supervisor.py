@@ -30,14 +30,16 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import IO, Any, Callable, Iterator, Mapping, Sequence
+from typing import IO, Any
 
 from hsv_msgs_py import rosenv
 from hsv_msgs_py.status import STATUS_FD_VAR, parse
 
 __all__ = ['Supervisor', 'ManagedProcess', 'OutputLine', 'WaitTimeout', 'describe_exit',
-           'remove_dead_fastdds_shm', 'SIGINT_TIMEOUT_S', 'SIGTERM_TIMEOUT_S']
+           'remove_dead_fastdds_shm', 'remove_stale_fastdds_ports', 'SIGINT_TIMEOUT_S',
+           'SIGTERM_TIMEOUT_S']
 
 SIGINT_TIMEOUT_S = 5.0     # launch's shutdown phases: after SIGINT, after SIGTERM, then SIGKILL
 SIGTERM_TIMEOUT_S = 3.0
@@ -104,7 +106,7 @@ class ManagedProcess:
     def _open_log(self) -> None:
         if self.log_path is not None:
             try:
-                self._log = open(self.log_path, 'w', encoding='utf-8')
+                self._log = open(self.log_path, 'w', encoding='utf-8')  # noqa: SIM115
             except OSError as exc:
                 self.log_error = f'cannot write {self.log_path}: {exc.strerror}'
 
@@ -299,6 +301,7 @@ class Supervisor:
         self.pythonpath = list(pythonpath)
         self.cwd = cwd
         self.processes: dict[str, ManagedProcess] = {}
+        remove_stale_fastdds_ports(self.domain_id)   # before any participant opens one
         self._shm_before = _fastdds_shm_names()
         self._own_fds: set[int] = set()
         self._closed = False
@@ -379,8 +382,8 @@ class Supervisor:
                 os.environ[STATUS_FD_VAR] = str(pipes[2][1])
                 # Fresh streams on fds 1 and 2 (the parent's may be anything: a test
                 # runner's capture, a closed terminal), line-buffered like a terminal.
-                sys.stdout = open(1, 'w', buffering=1, encoding='utf-8', closefd=False)
-                sys.stderr = open(2, 'w', buffering=1, encoding='utf-8', closefd=False)
+                sys.stdout = open(1, 'w', buffering=1, encoding='utf-8', closefd=False)  # noqa: SIM115
+                sys.stderr = open(2, 'w', buffering=1, encoding='utf-8', closefd=False)  # noqa: SIM115
                 if self.cwd is not None:
                     os.chdir(self.cwd)
                 code = int(target() or 0)
@@ -388,7 +391,7 @@ class Supervisor:
                 code = 0
             except SystemExit as exc:
                 code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-            except BaseException:                       # noqa: BLE001 - report, then exit
+            except BaseException:
                 import traceback
                 traceback.print_exc()
                 code = 1
@@ -396,7 +399,7 @@ class Supervisor:
                 try:
                     sys.stdout.flush()
                     sys.stderr.flush()
-                except BaseException:                   # noqa: BLE001
+                except BaseException:
                     pass
                 os._exit(code)
         for _r, w in pipes:
@@ -449,6 +452,7 @@ class Supervisor:
         try:
             self.shutdown()
             remove_dead_fastdds_shm(_fastdds_shm_names() - self._shm_before)
+            remove_stale_fastdds_ports(self.domain_id)
         finally:
             for fd in self._own_fds:
                 try:
@@ -463,7 +467,7 @@ class Supervisor:
         return '\n'.join(f'{p.describe()}; last lines:\n{p.tail()}'
                          for p in self.processes.values())
 
-    def __enter__(self) -> 'Supervisor':
+    def __enter__(self) -> Supervisor:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -510,4 +514,59 @@ def remove_dead_fastdds_shm(candidates: set[str]) -> list[str]:
                         pass
         finally:
             os.close(fd)
+    return removed
+
+
+def _mapped_shm_names() -> set[str]:
+    """Names of the /dev/shm files that some live process (that we may inspect) has mapped."""
+    mapped: set[str] = set()
+    for maps in Path('/proc').glob('[0-9]*/maps'):
+        try:
+            text = maps.read_text()
+        except OSError:            # gone meanwhile, or not ours to read
+            continue
+        for line in text.splitlines():
+            at = line.find(str(SHM_DIR) + '/')
+            if at >= 0:
+                mapped.add(line[at + len(str(SHM_DIR)) + 1:].split(' ')[0])
+    return mapped
+
+
+def fastdds_ports(domain_id: int) -> range:
+    """The port numbers Fast DDS gives the participants of ``domain_id`` (its shared-memory
+    ports carry the numbers of the UDP unicast ports: 7400 + 250 d + 10 + 2 p (+1))."""
+    base = 7400 + 250 * domain_id
+    return range(base + 10, base + 250)
+
+
+def remove_stale_fastdds_ports(domain_id: int) -> list[str]:
+    """Delete this domain's Fast DDS shared-memory ports that no live process has mapped.
+
+    A port ``fastrtps_port<N>`` (and its ``sem.fastrtps_port<N>_mutex``) outlives its
+    processes, and one left by a killed process can hold its mutex forever: a participant
+    of a later run that gets the same number then stalls on it (seen here: a graph that never
+    moved past t = 0, or steps of 0.2 s and a watchdog trip, after a test that SIGKILLed a
+    node). Called with the domain reserved, before the run's first participant and at its end;
+    files of other users are left alone.
+    """
+    names = _fastdds_shm_names()
+    ports = [f'fastrtps_port{n}' for n in fastdds_ports(domain_id)]
+    files = {port: [n for n in (port, f'sem.{port}_mutex') if n in names] for port in ports}
+    files = {port: found for port, found in files.items() if found}
+    if not files:
+        return []
+    mapped = _mapped_shm_names()
+    removed = []
+    for found in files.values():          # a port and its mutex go together, or not at all
+        try:
+            if any(n in mapped or (SHM_DIR / n).stat().st_uid != os.getuid() for n in found):
+                continue
+        except FileNotFoundError:
+            continue
+        for name in found:
+            try:
+                (SHM_DIR / name).unlink()
+                removed.append(name)
+            except FileNotFoundError:
+                pass
     return removed

@@ -24,12 +24,19 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
-from hsv_msgs_py.codecs import (NS_PER_S, ClockCodec, JointStateCodec, PitchTrajectoryCodec,
-                                StringCodec, decode_joint_state, decode_pitch_trajectory,
-                                stamp_of)
+from hsv_msgs_py.codecs import (
+    NS_PER_S,
+    ClockCodec,
+    JointStateCodec,
+    PitchTrajectoryCodec,
+    StringCodec,
+    decode_joint_state,
+    decode_pitch_trajectory,
+)
 
 # --------------------------------------------------------------------------------------------
 # Time
@@ -302,7 +309,8 @@ def fin_cmd_from_raw(raw: bytes) -> tuple[int, float]:
     return t_ns, _pick(FIN_CMD, t_ns, names, pos, (FIN_JOINT,), 'position')[0]
 
 
-def named_from_raw(topic: Topic, raw: bytes, fields: Sequence[str]) -> tuple[int, tuple[float, ...]]:
+def named_from_raw(topic: Topic, raw: bytes, fields: Sequence[str]
+                   ) -> tuple[int, tuple[float, ...]]:
     """(t_ns, values of ``fields`` in that order) of a named-vector topic, checked."""
     t_ns, names, pos, _, _ = _decode(topic, raw, decode_joint_state)
     return t_ns, _pick(topic, t_ns, names, pos, fields, 'position')

@@ -3,9 +3,9 @@
 Verifies: every compiled kernel of hsv_msgs_py.kernels equals its plain-Python ``.py_func`` bit
 for bit (representative and edge inputs); interp_clamped has numpy.interp's semantics (constant
 outside, exact at the knots, one knot = constant) and values; b0_radps2 in schedule and live
-mode; the kernel decorator refuses fastmath; B0Config's defaults are the values the plant
-computes (a4 at the design point, S c̄ c_e / J_z of the nominal vehicle); B0Config validation and
-compile_b0.
+mode; the kernel decorator refuses fastmath; B0Config validation and compile_b0 (that its
+defaults are the plant's values is checked in hsv_plant's tests: hsv_msgs_py cannot depend on
+hsv_plant).
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from hsv_msgs_py import kernels as K
-from hsv_msgs_py.b0 import (DESIGN_POINT_A4_RADPS2, NOMINAL_A4_PER_PA, B0Config, compile_b0)
+from hsv_msgs_py.b0 import NOMINAL_A4_PER_PA, B0Config, compile_b0
 from hsv_msgs_py.config import ConfigError, flatten, from_flat
 from hsv_msgs_py.kernels import B0_LIVE, B0_SCHEDULE, B0Table, as_float_array
 
@@ -26,8 +26,6 @@ KERNEL_TOL = 0.0
 # interp_clamped computes ys[lo] + w (ys[hi] − ys[lo]) with w = (x − xs[lo]) / Δx, numpy.interp
 # slope · (x − xs[lo]) + ys[lo]: a different order of the same few operations, a few ulps apart.
 NUMPY_INTERP_REL_TOL = 1e-14
-# DESIGN_POINT_A4_RADPS2 is a4 at the design point written with 6 decimals.
-A4_DECIMALS = 6
 # NOMINAL_A4_PER_PA is S c̄ c_e / J_z written as a 17-digit literal: rounding only.
 A4_PER_PA_REL_TOL = 1e-12
 
@@ -163,28 +161,6 @@ def test_b0_live_is_gain_times_qbar_and_ignores_time():
         assert K.b0_radps2(table, t, 112_160.4) == NOMINAL_A4_PER_PA * 112_160.4
 
 
-def test_b0_config_defaults_equal_the_plant_values():
-    from hsv_plant.linearize import fin_effectiveness_radps2, linear_coefficients
-    from hsv_plant.trim import trim
-    from hsv_plant.vehicle import WingedCone
-
-    tp = trim(33_528.0, 4590.0, 0.0)
-    a4 = linear_coefficients(33_528.0, 4590.0, 0.0, tp.alpha_rad).a4
-    assert DESIGN_POINT_A4_RADPS2 == round(a4, A4_DECIMALS)
-    v = WingedCone()
-    per_pa = v.area_m2 * v.chord_m * v.fin_moment_slope_per_rad / v.inertia_kgm2
-    assert NOMINAL_A4_PER_PA == pytest.approx(per_pa, rel=A4_PER_PA_REL_TOL)
-    assert NOMINAL_A4_PER_PA == pytest.approx(fin_effectiveness_radps2(1.0),
-                                              rel=A4_PER_PA_REL_TOL)
-    cfg = B0Config()
-    assert (cfg.source, cfg.feature_times_s, cfg.a4_radps2, cfg.live_gain_per_pa) == (
-        'schedule', (0.0,), (DESIGN_POINT_A4_RADPS2,), NOMINAL_A4_PER_PA)
-    # A default B0Config is the constant design-point a4 at every time.
-    table = compile_b0(cfg)
-    for t in (0.0, 77.0, 1e4):
-        assert K.b0_radps2(table, t, 0.0) == DESIGN_POINT_A4_RADPS2
-
-
 def test_compile_b0_and_flat_round_trip():
     cfg = B0Config(feature_times_s=(0.0, 35.0, 150.0), a4_radps2=(2.8, 2.4, 3.3))
     table = compile_b0(cfg)
@@ -236,7 +212,7 @@ def test_result_difference_sees_every_kind_of_difference():
     assert result_difference(A(math.nan, 1.0), A(math.nan, 1.0)) == 0.0
     assert result_difference(A(math.inf, 1.0), A(math.inf, 1.0)) == 0.0
     assert 0.0 < result_difference(A(one, 0.0), A(math.nextafter(one, 2.0), 0.0)) < 1e-15
-    assert 0.0 < result_difference(1e-300, 0.0)
+    assert result_difference(1e-300, 0.0) > 0.0
     for a, b in ((A(math.nan, 1.0), A(0.0, 1.0)), (math.inf, 1e308), (-math.inf, math.inf),
                  (True, False), (True, 1.0), (A(1.0, 2.0), B(1.0, 2.0)), ((1.0,), (1.0, 2.0)),
                  (np.array([1.0, 2.0]), np.array([1.0, 3.0])), (np.zeros(2), np.zeros(3))):

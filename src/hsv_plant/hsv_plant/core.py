@@ -13,7 +13,6 @@ import dataclasses
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.b0 import B0Config, compile_b0
 from hsv_msgs_py.config import param, validate
-
 from hsv_plant.dynamics import PlantConfig
 from hsv_plant.simulator import InitialCondition, PlantSample, PlantSimulator
 

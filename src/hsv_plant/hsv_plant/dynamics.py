@@ -29,7 +29,6 @@ import dataclasses
 import math
 
 from hsv_msgs_py.config import param, validate
-
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import check_altitude
 from hsv_plant.kernels import PlantParams, disturbance_moment_nm, saturate_fin

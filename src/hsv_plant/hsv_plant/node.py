@@ -9,7 +9,7 @@ sample is due (1.0 = real time); the rest of the loop is paced by it. After the 
 idles until shut down. There is no loop timer.
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
-    import hsv_msgs_py.quiet_start         # noqa: F401
+    import hsv_msgs_py.quiet_start  # noqa: F401
 
 import sys
 import time
@@ -19,9 +19,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.rosnode import (EXIT_LOOP, EXIT_WATCHDOG, HsvNode, ReadyGate, declare_config,
-                                 loop_qos, run_node)
-
+from hsv_msgs_py.rosnode import (
+    EXIT_LOOP,
+    EXIT_WATCHDOG,
+    HsvNode,
+    ReadyGate,
+    declare_config,
+    loop_qos,
+    run_node,
+)
 from hsv_plant.core import PlantCore, PlantNodeConfig
 
 _TRUE_STATE = T.TRUE_STATE_FIELDS

@@ -23,11 +23,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 from hsv_msgs_py.b0 import B0Config
 from hsv_msgs_py.config import ConfigError, param, strictly_increasing, validate
-
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import ALTITUDE_RANGE_M, density_and_speed_of_sound
 from hsv_plant.dynamics import PlantConfig, compile_plant, dynamic_pressure_pa, status_message
@@ -105,7 +105,8 @@ class DesignSchedule:
             d = K.state_derivative(float(t), speed, theta, 0.0, theta + alpha, h, 0.0, fin,
                                    params)
             if d[6] != K.STATUS_OK:
-                raise ValueError(status_message(d[6], f'state on the nominal trajectory at t = {t:.3f} s'))
+                raise ValueError(status_message(
+                    d[6], f'state on the nominal trajectory at t = {t:.3f} s'))
             return d[0], d[1], d[4]
 
         y0 = (design.speed_mps, math.radians(design.flight_path_deg), design.altitude_m)

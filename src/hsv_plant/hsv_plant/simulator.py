@@ -26,13 +26,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from hsv_msgs_py.config import param, validate
 from hsv_msgs_py.kernels import B0_LIVE, B0Table, as_float_array
-
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import ALTITUDE_RANGE_M
 from hsv_plant.dynamics import PlantConfig, compile_plant, state_derivative, status_message

@@ -22,14 +22,26 @@ from ambiance import Atmosphere
 
 from hsv_msgs_py.config import ConfigError, from_mapping
 from hsv_plant import kernels as K
-from hsv_plant.atmosphere import (ALTITUDE_RANGE_M, AtmosphereRangeError, atmosphere_table,
-                                  build_table, density_and_speed_of_sound, density_kgpm3,
-                                  speed_of_sound_mps)
+from hsv_plant.atmosphere import (
+    ALTITUDE_RANGE_M,
+    AtmosphereRangeError,
+    atmosphere_table,
+    build_table,
+    density_and_speed_of_sound,
+    density_kgpm3,
+    speed_of_sound_mps,
+)
 from hsv_plant.dynamics import PlantConfig, compile_plant, state_derivative, status_message
 from hsv_plant.linearize import fin_effectiveness_radps2, linear_coefficients
 from hsv_plant.trim import trim
-from hsv_plant.vehicle import (FT_M, SLUG_KG, WingedCone, aero_coefficients, aero_partials,
-                               validity_violations)
+from hsv_plant.vehicle import (
+    FT_M,
+    SLUG_KG,
+    WingedCone,
+    aero_coefficients,
+    aero_partials,
+    validity_violations,
+)
 
 VEHICLE = WingedCone()
 # ambiance chains the ICAO table's rounded layer-base pressures; the note's check values come

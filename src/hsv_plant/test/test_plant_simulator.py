@@ -23,8 +23,15 @@ from hsv_plant.atmosphere import AtmosphereRangeError
 from hsv_plant.core import PlantCore, PlantNodeConfig
 from hsv_plant.dynamics import PlantConfig, state_derivative
 from hsv_plant.linearize import fin_effectiveness_radps2
-from hsv_plant.simulator import (NOISE_BLOCK, InitialCondition, NoiseStream, PlantSimulator,
-                                 initial_plant_state, live_b0_table, predraw_noise)
+from hsv_plant.simulator import (
+    NOISE_BLOCK,
+    InitialCondition,
+    NoiseStream,
+    PlantSimulator,
+    initial_plant_state,
+    live_b0_table,
+    predraw_noise,
+)
 from hsv_plant.trim import trim
 from hsv_plant.vehicle import WingedCone
 
@@ -297,7 +304,7 @@ def test_actuator_lag_follows_one_minus_exp(substeps):
     fin0 = sim.trim_point.fin_rad
     step = math.radians(1.0)
     worst = 0.0
-    for k in range(1, 51):
+    for _k in range(1, 51):
         sim.step(fin0 + step)
         s = sim.sample()
         expected = fin0 + step * (1.0 - math.exp(-s.t_s / tau))

@@ -5,7 +5,6 @@ import dataclasses
 
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import param, validate
-
 from hsv_reference.profiles import ReferenceConfig, ReferenceSample, make_profile
 
 
@@ -27,7 +26,8 @@ class ReferenceNodeConfig:
 
 
 class ReferenceCore:
-    """φ_r, φ̇_r, φ̈_r at the stamp of each sample (:func:`hsv_reference.kernels.reference_sample`)."""
+    """φ_r, φ̇_r, φ̈_r at the stamp of each sample
+    (:func:`hsv_reference.kernels.reference_sample`)."""
 
     def __init__(self, cfg: ReferenceNodeConfig) -> None:
         self.profile = make_profile(cfg.reference, cfg.initial_pitch_rad)

@@ -9,7 +9,7 @@ start-up, so no first sample can be lost to a half-matched connection, and ``/cl
 only every few samples.)
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
-    import hsv_msgs_py.quiet_start         # noqa: F401
+    import hsv_msgs_py.quiet_start  # noqa: F401
 
 import sys
 
@@ -18,7 +18,6 @@ from trajectory_msgs.msg import JointTrajectory
 
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.rosnode import HsvNode, ReadyGate, declare_config, loop_qos, run_node
-
 from hsv_reference.core import ReferenceCore, ReferenceNodeConfig
 
 

@@ -1,10 +1,11 @@
 """Pitch reference profiles φ_r(t) with analytic derivatives (ROS-free).
 
-Every profile is a :class:`Profile`: its compiled data (:class:`~hsv_reference.kernels.ReferenceParams`,
-evaluated by :func:`~hsv_reference.kernels.reference_sample`, the one implementation of the
-shapes below), ``sample(t_s) -> ReferenceSample(phi_rad, phi_dot_radps, phi_ddot_radps2)`` and
-``duration_hint_s`` (the time after which nothing more happens). The controllers need φ_r, φ̇_r and φ̈_r: backstepping eqs. (21)-(24) use
-φ̇_r and φ̈_r, ADRC eq. (36) uses φ_r and φ̇_r.
+Every profile is a :class:`Profile`: its compiled data
+(:class:`~hsv_reference.kernels.ReferenceParams`, evaluated by
+:func:`~hsv_reference.kernels.reference_sample`, the one implementation of the shapes below),
+``sample(t_s) -> ReferenceSample(phi_rad, phi_dot_radps, phi_ddot_radps2)`` and
+``duration_hint_s`` (the time after which nothing more happens). The controllers need φ_r, φ̇_r
+and φ̈_r: backstepping eqs. (21)-(24) use φ̇_r and φ̈_r, ADRC eq. (36) uses φ_r and φ̇_r.
 
 Three kinds:
 
@@ -52,15 +53,20 @@ import csv
 import dataclasses
 import math
 import os
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
 from hsv_msgs_py.config import ConfigError, param, validate
 from hsv_msgs_py.kernels import as_float_array
-
-from hsv_reference.kernels import (REF_CSV, REF_REENTRY, REF_WAYPOINTS, ReferenceParams,
-                                   reference_sample)
+from hsv_reference.kernels import (
+    REF_CSV,
+    REF_REENTRY,
+    REF_WAYPOINTS,
+    ReferenceParams,
+    reference_sample,
+)
 from hsv_reference.kernels import cosine_blend as _cosine_blend_kernel
 
 __all__ = ['ReferenceSample', 'Profile', 'ProfileError', 'cosine_blend', 'reentry_profile',
@@ -116,7 +122,8 @@ class Profile:
         return self.describe
 
 
-def _params(kind: int, phi0_rad: float = 0.0, transition_s: float = 1.0, **arrays) -> ReferenceParams:
+def _params(kind: int, phi0_rad: float = 0.0, transition_s: float = 1.0,
+            **arrays) -> ReferenceParams:
     base = dict(kind=kind, phi0_rad=float(phi0_rad), transition_s=float(transition_s),
                 step_t0_s=_EMPTY, step_amp_rad=_EMPTY, sine_start_s=math.inf, sine_amp_rad=0.0,
                 sine_rate_radps=0.0, sine_ramp=False, wp_times_s=_EMPTY, wp_pitch_rad=_EMPTY,
@@ -216,7 +223,7 @@ def csv_profile(path: str | os.PathLike[str]) -> Profile:
 def _read_pitch_csv(path: str) -> tuple[list[float], list[float]]:
     """Times [s] and pitches [deg] of a ``time_s,pitch_deg`` CSV, with one-line errors."""
     try:
-        handle = open(path, newline='', encoding='utf-8-sig')
+        handle = open(path, newline='', encoding='utf-8-sig')  # noqa: SIM115 (closed below)
     except OSError as exc:
         raise ProfileError(f'reference CSV {path!r}: cannot open ({exc.strerror})') from None
     with handle:

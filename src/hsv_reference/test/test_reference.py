@@ -14,9 +14,18 @@ import pytest
 from hsv_msgs_py.config import ConfigError, from_mapping
 from hsv_reference import kernels as K
 from hsv_reference.core import ReferenceCore, ReferenceNodeConfig
-from hsv_reference.profiles import (CSV_MIN_ROWS, ProfileError, ReferenceConfig,
-                                    ReferenceSample, check_waypoints, cosine_blend, csv_profile,
-                                    make_profile, reentry_profile, waypoint_profile)
+from hsv_reference.profiles import (
+    CSV_MIN_ROWS,
+    ProfileError,
+    ReferenceConfig,
+    ReferenceSample,
+    check_waypoints,
+    cosine_blend,
+    csv_profile,
+    make_profile,
+    reentry_profile,
+    waypoint_profile,
+)
 
 PHI0_RAD = math.radians(3.301)  # trim alpha at the design point; γ = 0 so trim pitch = alpha
 DEG = math.radians(1.0)

@@ -31,7 +31,6 @@ from hsv_bringup.metrics import TIE_REL
 from hsv_bringup.offline import simulate
 from hsv_bringup.results import metrics_of
 from hsv_bringup.scenario import load_scenario
-
 from hsv_studies.compare import compare_runs
 
 CONTROLLERS = ('backstepping', 'adrc')
@@ -153,7 +152,8 @@ def build_report(out_dir: Path, sets: dict[str, dict[str, Any]], dispersion: lis
     lines += ['## Dispersion: ±20 % mass and inertia corners (scaled disturbance, abrupt '
               'reference), offline runner', '',
               '| mass | inertia | controller | RMS e [deg] | max abs e [deg] | IAE [deg s] | '
-              '∫δ² [deg² s] | sat. duty | RMS(f̂−f) [rad/s²] |', '|---|---|---|---|---|---|---|---|---|']
+              '∫δ² [deg² s] | sat. duty | RMS(f̂−f) [rad/s²] |',
+              '|---|---|---|---|---|---|---|---|---|']
     for row in dispersion:
         mm = row['metrics']
         lines.append(f'| ×{row["mass"]} | ×{row["inertia"]} | {row["controller"]} | '

@@ -3,7 +3,6 @@ labels by what differs between the runs, runs without a topic, bag errors."""
 from __future__ import annotations
 
 import json
-import math
 import struct
 import subprocess
 import sys
@@ -17,8 +16,15 @@ from hsv_bringup.offline import simulate
 from hsv_bringup.results import label, metrics_of
 from hsv_bringup.scenario import load_scenario
 from hsv_msgs_py import topics as T
-from hsv_studies.compare import (DPI, EXIT_ERROR, FIGURES, best_of, compare_runs, crop,
-                                 load_runs, main)
+from hsv_studies.compare import (
+    DPI,
+    EXIT_ERROR,
+    FIGURES,
+    compare_runs,
+    crop,
+    load_runs,
+    main,
+)
 
 SHORT_S = 2.0     # 201 samples
 LONG_S = 3.0      # a longer run of another scenario: compared over the first 2 s

@@ -1,0 +1,39 @@
+"""Fill numba's on-disk cache with every kernel the product runs (``python -m hsv_bringup.warm``).
+
+``scripts/bootstrap.sh`` runs this once after installing, so that no node, offline run or batch
+compiles on first use (each kernel is ``cache=True``; the cache sits beside the sources, in
+``__pycache__``). A second call only loads the cache. Prints the wall time it took.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+
+def warm() -> float:
+    """Compile (or load) the node cores of both laws, the offline loop and the batch engine."""
+    t0 = time.perf_counter()
+    from pathlib import Path
+
+    from hsv_bringup.loop import batch_list, compile_loop, run_batch
+    from hsv_bringup.offline import run_trace
+    from hsv_bringup.run import GraphOptions, node_parameters, warm_kernels
+    from hsv_bringup.scenario import load_scenario, node_configs
+
+    scenario = load_scenario('nominal', ['duration_s=0.05'])
+    for controller in ('backstepping', 'adrc'):
+        warm_kernels(node_parameters(scenario, controller, Path('warm'), GraphOptions()))
+        run_trace(scenario, controller)
+        c = node_configs(scenario, controller)
+        run_batch(batch_list([compile_loop(c.plant, c.reference, c.eso, c.controller)]), 1, 1)
+    return time.perf_counter() - t0
+
+
+def main() -> int:
+    wall_s = warm()
+    print(f'hsv-warm: kernels compiled or loaded in {wall_s:.1f} s', file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

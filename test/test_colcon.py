@@ -1,0 +1,164 @@
+"""The colcon path (docs/colcon.md): build src/ in a workspace outside the repository, run from
+its install/ tree, and run every package's own tests with ``colcon test``.
+
+The workspace is a fresh temporary directory holding a copy of ``src/`` (a copy, not symlinks:
+``colcon test`` runs each package's tests in its source directory, and numba writes its cache
+next to the modules it compiles, so nothing here writes into the repository). colcon is the
+venv's (requirements.lock), and so is the Python it builds and runs with; ROS 2 comes from the
+venv too (no /opt/ros). The commands are exactly those of docs/colcon.md.
+
+The venv also holds the repository's packages as editable installs (scripts/bootstrap.sh runs
+``pip install -e``): a module missing from the workspace's PYTHONPATH would silently come from
+the repository. A ``sitecustomize`` on PYTHONPATH removes those editable finders in every
+process here, so each ``hsv_*`` module comes from the workspace or fails to import.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+REPO = Path(__file__).resolve().parents[1]
+VENV_BIN = REPO / '.venv' / 'bin'
+PACKAGES = sorted(p.name for p in (REPO / 'src').iterdir() if (p / 'package.xml').is_file())
+PY = f'python{sys.version_info.major}.{sys.version_info.minor}'
+
+HIDE_EDITABLE_INSTALLS = '''\
+"""Test only: drop the venv's editable finders of the repository's packages (see test_colcon)."""
+import sys
+
+sys.meta_path[:] = [f for f in sys.meta_path
+                    if not getattr(f, '__module__', '').startswith('__editable___hsv_')]
+'''
+
+RESULTS_HEADER = '| run | RMS e [deg] |'
+SUMMARY = re.compile(r'Summary: (\d+) tests, (\d+) errors, (\d+) failures, (\d+) skipped')
+
+
+def _environment(workspace: Path) -> dict[str, str]:
+    """The caller's environment, without any other workspace, with the venv's tools first."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'CMAKE_PREFIX_PATH',
+                        'PYTHONPATH', 'VIRTUAL_ENV', 'COLCON_HOME', 'COLCON_DEFAULTS_FILE')}
+    hide = workspace.parent / 'hide_editable'
+    hide.mkdir(exist_ok=True)
+    (hide / 'sitecustomize.py').write_text(HIDE_EDITABLE_INSTALLS)
+    env['PYTHONPATH'] = str(hide)
+    env['PATH'] = f'{VENV_BIN}{os.pathsep}{env.get("PATH", "")}'
+    env['COLCON_HOME'] = str(workspace.parent / 'colcon_home')     # no user colcon defaults
+    return env
+
+
+def _run(argv: list[str], workspace: Path, env: dict[str, str], timeout: float,
+         ) -> subprocess.CompletedProcess:
+    proc = subprocess.run(argv, cwd=workspace, env=env, capture_output=True, text=True,
+                          timeout=timeout, check=False)
+    assert proc.returncode == 0, (
+        f'{" ".join(argv[-1:] if argv[0] == "bash" else argv)}: exit {proc.returncode}\n'
+        f'--- stdout (end)\n{proc.stdout[-6000:]}\n--- stderr (end)\n{proc.stderr[-6000:]}')
+    return proc
+
+
+def _in_workspace(script: str) -> list[str]:
+    """A bash command line run after sourcing the workspace's setup (as docs/colcon.md does)."""
+    return ['bash', '-c', f'set -e\nsource install/setup.bash\n{script}']
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    root = tmp_path_factory.mktemp('colcon')
+    assert not root.resolve().is_relative_to(REPO), f'{root} is inside the repository'
+    ws = root / 'hsv_ws'
+    shutil.copytree(REPO / 'src', ws / 'src', ignore=shutil.ignore_patterns(
+        '__pycache__', '*.egg-info', 'build', 'install', 'log', '.pytest_cache'))
+    env = _environment(ws)
+    t0 = time.monotonic()
+    _run(['colcon', 'build', '--base-paths', 'src'], ws, env, timeout=600)
+    print(f'colcon build: {time.monotonic() - t0:.1f} s')
+    return ws, env
+
+
+def test_build_installs_every_package(workspace):
+    ws, _env = workspace
+    assert len(PACKAGES) == 8, PACKAGES
+    for pkg in PACKAGES:
+        prefix = ws / 'install' / pkg
+        assert (prefix / 'share' / pkg / 'package.xml').is_file(), pkg
+        assert (prefix / 'share/ament_index/resource_index/packages' / pkg).is_file(), pkg
+        assert (prefix / 'lib' / PY / 'site-packages' / pkg / '__init__.py').is_file(), pkg
+    # the Fast DDS profile is package data (and in share/), not a file of the repository
+    assert (ws / 'install/hsv_msgs_py/lib' / PY / 'site-packages/hsv_msgs_py/config'
+            / 'fastdds_localhost.xml').is_file()
+    assert (ws / 'install/hsv_msgs_py/share/hsv_msgs_py/config/fastdds_localhost.xml').is_file()
+    assert (ws / 'install/hsv_bringup/lib/hsv_bringup/hsv-run').is_file()
+
+
+def test_modules_come_from_the_install_tree(workspace):
+    ws, env = workspace
+    probe = ('import importlib, sys\n'
+             f'for name in {PACKAGES!r}:\n'
+             '    print(name, importlib.import_module(name).__file__)\n'
+             'from hsv_msgs_py.rosenv import fastdds_profile_path\n'
+             'print("profile", fastdds_profile_path({}))\n')
+    out = _run(_in_workspace(f"python - <<'EOF'\n{probe}EOF"), ws, env, timeout=120).stdout
+    where = dict(line.split(' ', 1) for line in out.splitlines() if ' ' in line)
+    for pkg in PACKAGES:
+        expected = ws / 'install' / pkg / 'lib' / PY / 'site-packages' / pkg / '__init__.py'
+        assert Path(where[pkg]) == expected, f'{pkg} imported from {where[pkg]}'
+    profile = Path(where['profile'])
+    assert profile.is_file() and profile.is_relative_to(ws / 'install'), profile
+
+
+def test_hsv_run_from_the_install_tree(workspace):
+    ws, env = workspace
+    t0 = time.monotonic()
+    proc = _run(_in_workspace('install/hsv_bringup/lib/hsv_bringup/hsv-run '
+                              '--duration 1 --out run'), ws, env, timeout=300)
+    print(f'hsv-run --duration 1: {time.monotonic() - t0:.1f} s')
+    assert RESULTS_HEADER in proc.stdout, proc.stdout[-3000:]
+    assert re.search(r'^\| nominal/backstepping/node graph \|', proc.stdout,
+                     re.MULTILINE), proc.stdout
+    # the bag reads back whole (CRCs checked), with the contract's topics
+    check = ('from hsv_bag.rosbag2 import open_bag\n'
+             'bag = open_bag("run/bag")\n'
+             'print(bag.reader.contents.message_count)\n'
+             'print(" ".join(sorted(topic for topic, _type in bag.topics.values())))\n')
+    count, topics = _run(_in_workspace(f"python - <<'EOF'\n{check}EOF"), ws, env,
+                         timeout=120).stdout.split('\n')[:2]
+    assert int(count) > 100, count
+    for topic in ('/hsv/fin_cmd', '/hsv/measured', '/clock'):
+        assert topic in topics.split(), (topic, topics)
+    # the kernels the run compiled are cached beside the installed modules
+    assert list((ws / 'install').rglob('*.nbi')), 'no numba cache in the install tree'
+
+
+def test_colcon_test_runs_every_packages_tests(workspace):
+    ws, env = workspace
+    t0 = time.monotonic()
+    proc = subprocess.run(['colcon', 'test', '--base-paths', 'src'],
+                          cwd=ws, env=env, capture_output=True, text=True, timeout=900,
+                          check=False)
+    print(f'colcon test: {time.monotonic() - t0:.1f} s')
+    assert proc.returncode == 0, proc.stdout[-6000:] + proc.stderr[-6000:]
+    result = subprocess.run(['colcon', 'test-result', '--verbose'], cwd=ws, env=env,
+                            capture_output=True, text=True, timeout=120, check=False)
+    summary = SUMMARY.search(result.stdout)
+    assert summary, result.stdout[-3000:]
+    tests, errors, failures, _skipped = map(int, summary.groups())
+    assert tests > 0 and errors == 0 and failures == 0 and result.returncode == 0, (
+        result.stdout[-6000:])
+    for pkg in PACKAGES:     # each package's own tests ran (colcon writes one JUnit file each)
+        junit = ws / 'build' / pkg / 'pytest.xml'
+        assert junit.is_file(), f'{pkg}: no pytest results (did colcon test run pytest?)'
+        suite = ET.parse(junit).getroot()
+        suite = suite if suite.tag == 'testsuite' else suite.find('testsuite')
+        assert int(suite.get('tests')) > 0, f'{pkg}: colcon test ran no tests'
