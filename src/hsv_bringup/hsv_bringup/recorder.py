@@ -61,6 +61,13 @@ class Recorder(HsvNode):
             raise NodeFailure('parameter bag_path is empty: give the output bag directory',
                               EXIT_CONFIG)
         self.sel = self.cfg.selection()
+        self.live = None
+        if self.cfg.live_view:     # before the bag: a port in use must leave no open bag
+            from hsv_bringup.liveview import LiveView
+            self.live = LiveView(self.cfg.live_view_host, self.cfg.live_view_port,
+                                 [(t.name, t.type_name) for t in self.sel.topics],
+                                 self.get_logger())
+            status.report('live_view', url=self.live.url)
         self.period_ns = T.sample_time_ns(self.cfg.sample_rate_hz)
         self.final_ns = T.final_step(self.cfg.duration_s, self.period_ns) * self.period_ns
         self.clock_period_ns = self.period_ns * self.cfg.clock_every
@@ -104,13 +111,6 @@ class Recorder(HsvNode):
         self._ts_offsets = _true_state_offsets()
         self._ts_size = T.TRUE_STATE_CODEC.layout.size
         self._fin_publisher: str | None = None
-        self.live = None
-        if self.cfg.live_view:
-            from hsv_bringup.liveview import LiveView
-            self.live = LiveView(self.cfg.live_view_host, self.cfg.live_view_port,
-                                 [(t.name, t.type_name) for t in self.sel.topics],
-                                 self.get_logger())
-            status.report('live_view', url=self.live.url)
 
     # -- recording ----------------------------------------------------------------------------
     def expected(self, t_ns: int) -> int:

@@ -243,7 +243,8 @@ class GraphRun:
             self.sim_t = float(rec['t_s'])
         elif kind == 'live_view':
             self.say(f'live view: {rec["url"]} (Foxglove: open a connection to it; layout '
-                     'hsv_bringup/foxglove/hsv_layout.json)', always=True)
+                     'src/hsv_bringup/hsv_bringup/foxglove/hsv_layout.json, see '
+                     'docs/live-view.md)', always=True)
 
     def node_failure(self, proc: Any) -> str:
         """'<role> node killed by SIGKILL (last recorded sample t = 6.85 s)' and its own error."""

@@ -36,6 +36,7 @@ from hsv_msgs_py.codecs import (
     StringCodec,
     decode_joint_state,
     decode_pitch_trajectory,
+    stamp_of,  # noqa: F401 (re-exported: the header stamp of a serialized loop message)
 )
 
 # --------------------------------------------------------------------------------------------
