@@ -110,9 +110,12 @@ def test_graph_deterministic_under_cpu_load(tmp_path):
     assert_bags_equal(bags[0], bags[1])
 
 
-def test_none_mode_driven_by_a_user_controller(ros_launch, tmp_path):
+@pytest.mark.parametrize('given,recorded', [(None, 'my_controller'), ('pd-v2', 'pd-v2')])
+def test_none_mode_driven_by_a_user_controller(ros_launch, tmp_path, given, recorded):
+    """The run record names the user's controller: --controller-name, else its node name."""
     scenario = _scenario('nominal')
-    bag = start_graph(ros_launch, scenario, 'none', tmp_path)
+    bag = start_graph(ros_launch, scenario, 'none', tmp_path,
+                      **({'controller_name': given} if given else {}))
     time.sleep(1.0)   # the plant must wait for the user's controller, not start without it
     assert 'all nodes ready' not in ros_launch.processes['plant'].output()
     user = ros_launch.start_module('user_controller', '_pd_controller', '--ros-args', '-p',
@@ -130,7 +133,9 @@ def test_none_mode_driven_by_a_user_controller(ros_launch, tmp_path):
     assert run.counts[T.FIN_CMD.name] == SAMPLES and run.counts[T.INTERNALS.name] == 0
     assert metrics_of(run).max_err_deg < MAX_ERR_DEG
     info = __import__('yaml').safe_load(run.custom_data['hsv.run'])
-    assert info['controller'] == 'my_controller' and info['outcome'] == 'complete'
+    assert info['controller'] == recorded and info['outcome'] == 'complete'
+    assert info['law'] == ('external node /my_controller' if given is None
+                           else 'external node pd-v2')
 
 
 def test_nan_on_a_loop_topic_stops_the_run(ros_launch, tmp_path):

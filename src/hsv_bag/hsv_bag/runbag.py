@@ -60,8 +60,10 @@ class RunBagWriter:
         self._period = -1
         self._start = self._end = 0
         self._last_ns = -1
-        self.count = 0
-        self.last_ns = -1            # stamp of the newest sample written
+        self.count = 0               # messages accepted
+        self.written = 0             # messages in chunks on disk
+        self._in_chunk = 0
+        self.last_ns = -1            # stamp of the newest sample accepted
 
     @property
     def channel_ids(self) -> dict[str, int]:
@@ -69,7 +71,12 @@ class RunBagWriter:
         return dict(self._cids)
 
     def write_sample(self, t_ns: int, items: Sequence[tuple[str, bytes]]) -> None:
-        """The messages of one sample (contract topic name, serialized message), in order."""
+        """The messages of one sample (contract topic name, serialized message), in order.
+        After a write error (the bag is then closed with its complete chunks) every further
+        sample raises that error again."""
+        err = self._bag.error
+        if err is not None:
+            raise OSError(err.errno, err.strerror)
         if t_ns < self._last_ns:
             raise ValueError(f'sample stamped {t_ns} ns written after {self._last_ns} ns: a run '
                              'bag is written in log-time order')
@@ -86,12 +93,15 @@ class RunBagWriter:
         self._end = t_ns
         self._last_ns = self.last_ns = t_ns
         self.count += len(items)
+        self._in_chunk += len(items)
 
     def _flush(self) -> None:
         if self._chunk:
             self._bag.write_chunk(bytes(self._chunk), self._index, self._start, self._end)
             self._chunk = bytearray()
             self._index = {}
+            self.written += self._in_chunk
+            self._in_chunk = 0
 
     def write_run(self, t_ns: np.ndarray, messages: Sequence[tuple[str, np.ndarray]]) -> None:
         """Every sample of a run at once: ``messages`` are (topic, (n, size) uint8 serialized
@@ -129,6 +139,7 @@ class RunBagWriter:
             index = {cid: np.stack([t_ns[a:b].astype(np.uint64), local + np.uint64(off)], axis=1)
                      for cid, off in offsets}
             self._bag.write_chunk(rows[a:b].tobytes(), index, int(t_ns[a]), int(t_ns[b - 1]))
+            self.written += (b - a) * len(messages)
         self.count += n * len(messages)
         self._last_ns = self.last_ns = int(t_ns[-1])
         self._period = int(periods[-1])

@@ -74,17 +74,13 @@ class Recorder(HsvNode):
         self.run_info = yaml.safe_load(self.cfg.run_yaml) if self.cfg.run_yaml else {}
         if not isinstance(self.run_info, dict):
             self.run_info = {}
-        # The bag must exist, closed-able, before a stop signal can interrupt its creation.
-        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-        try:
-            self.bag = RunBagWriter(self.cfg.bag_path,
-                                    {SCENARIO_KEY: self.cfg.scenario_yaml,
-                                     RUN_KEY: self.cfg.run_yaml,
-                                     PARAMS_KEY: self.cfg.params_yaml},
-                                    self.sel.topics, self.get_namespace(),
-                                    '' if self.cfg.compression == 'none' else 'zstd')
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+        # run_node builds the node with SIGINT/SIGTERM held: a stop signal arriving now is
+        # handled once the node exists, and then closes the bag (readable, maybe empty).
+        self.bag = RunBagWriter(self.cfg.bag_path,
+                                {SCENARIO_KEY: self.cfg.scenario_yaml,
+                                 RUN_KEY: self.cfg.run_yaml, PARAMS_KEY: self.cfg.params_yaml},
+                                self.sel.topics, self.get_namespace(),
+                                '' if self.cfg.compression == 'none' else 'zstd')
         self.get_logger().info(f'recording {", ".join(t.name for t in self.sel.topics)} to '
                                f'{self.cfg.bag_path}')
         self.order = [t.name for t in self.sel.topics]
@@ -286,10 +282,12 @@ class Recorder(HsvNode):
             error = exc.strerror
         if self.bag.error is not None:
             error = self.bag.error.strerror
-        status.report('bag', path=self.cfg.bag_path, messages=self.bag.count,
+        status.report('bag', path=self.cfg.bag_path, messages=self.bag.written,
                       t_last_s=T.seconds(self.bag.last_ns) if self.bag.last_ns >= 0 else None,
                       error=error)
-        self.get_logger().info(f'bag closed: {self.cfg.bag_path} ({self.bag.count} messages)')
+        self.get_logger().info(f'bag closed: {self.cfg.bag_path} ({self.bag.written} messages'
+                               + (f', {self.bag.count - self.bag.written} lost: {error})'
+                                  if error else ')'))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -247,12 +247,14 @@ class GraphRun:
                      'docs/live-view.md)', always=True)
 
     def node_failure(self, proc: Any) -> str:
-        """'<role> node killed by SIGKILL (last recorded sample t = 6.85 s)' and its own error."""
+        """'<role> node killed by SIGKILL' and its own one-line error, if it printed one (where
+        the run got to is said by the bag line, read back from the bag)."""
         from hsv_msgs_py.supervisor import describe_exit
 
         own = proc.error_line()
-        where = f'last recorded sample t = {self.sim_t:.2f} s'
-        text = f'{proc.name} node {describe_exit(proc.returncode)} ({where})'
+        if own and own.startswith(f'{proc.name}: error: '):
+            own = own[len(f'{proc.name}: error: '):]
+        text = f'{proc.name} node {describe_exit(proc.returncode)}'
         return text + (f': {own}' if own else '')
 
     def log_problems(self, sup: Any) -> None:
@@ -310,7 +312,8 @@ def bag_state(bag: Path) -> dict[str, Any]:
                     if n else 'no complete chunk is on disk')
         except (mcap.McapError, OSError):
             left = 'its data cannot be read'
-        return {'error': True, 'text': f'the bag {bag} is not readable ({exc}); {left}; '
+        reason = str(exc).split('; rebuild it with:')[0]    # the hint is said once, last
+        return {'error': True, 'text': f'the bag {bag} is not readable ({reason}); {left}; '
                                        f'rebuild it with: scripts/recover.sh {bag}'}
 
 

@@ -13,6 +13,7 @@ Exit codes of the product's processes: one table, in :mod:`hsv_msgs_py.status`.
 from __future__ import annotations
 
 import dataclasses
+import signal
 import sys
 import time
 import typing
@@ -299,6 +300,13 @@ def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
     """
     from rclpy.experimental import EventsExecutor
 
+    # ROS starts and the node is built with SIGINT/SIGTERM held, in this thread and in every
+    # thread rclpy and the middleware start meanwhile (they inherit the mask): a Ctrl-C during
+    # construction (a recorder creating its bag) is handled once the node exists and can be
+    # closed, never half-way. Holding it in this thread alone is not enough: the kernel would
+    # hand the signal to a middleware thread, whose rclpy handler interrupts the main thread.
+    stop = {signal.SIGINT, signal.SIGTERM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, stop)
     try:
         rclpy.init(args=args)
     except Exception as exc:   # e.g. RCLError: a --params-file that does not parse
@@ -308,7 +316,10 @@ def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
     node = None
     failure: NodeFailure | None = None
     try:
-        node = factory()
+        try:
+            node = factory()
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, stop)
         name = node.get_name()
         node.get_logger().info('started')
         executor = EventsExecutor()
