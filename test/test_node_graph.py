@@ -259,3 +259,35 @@ def test_node_start_errors_are_one_line(ros_launch, module, args, expected):
     errors = [line for line in node.lines() if ': error: ' in line]
     assert len(errors) == 1 and errors[0].startswith(expected), node.lines()
     assert not any('Traceback' in line for line in node.lines())
+
+
+def test_clock_rate_and_recorder_selection_leave_the_loop_unchanged(ros_launch, tmp_path):
+    """--clock-rate 10 and a recorder without true state and internals: every loop topic is
+    the offline run's exactly, /clock ticks every 10th sample, and a node reading its ROS clock
+    sees time advance in 0.1 s steps."""
+    scenario = _scenario()
+    watcher = ros_launch.start_module('watcher', '_clock_watcher')
+    ros_launch.wait_for_output(watcher, r'watching', 20.0)
+    bag = start_graph(ros_launch, scenario, 'adrc', tmp_path / 'graph', clock_every=10,
+                      record_exclude='hsv/true_state,hsv/controller/internals', record_force=True)
+    ros_launch.processes['recorder'].wait_for_status('complete', RUN_TIMEOUT_S)
+    line = ros_launch.wait_for_output(watcher, r'clock: (\d+) values, first \[(\d+)\], '
+                                      r'steps \[ns\]: ([\d ]+)$', 20.0)
+    deadline = time.monotonic() + 10.0
+    while watcher.returncode is None and time.monotonic() < deadline:
+        time.sleep(0.05)        # it exits by itself on the end-of-run signal
+    ros_launch.shutdown()
+    ros_launch.assert_exit_codes()
+    steps = {int(s) for s in line.group(3).split()}
+    assert steps and all(s % 100_000_000 == 0 for s in steps), steps   # multiples of 0.1 s
+    assert int(line.group(2)) % 100_000_000 == 0
+    assert int(line.group(1)) >= DURATION_S * 10 / 2      # it saw most of the ticks
+    simulate(scenario, 'adrc', tmp_path / 'offline')
+    graph = {(t, ts): raw for t, ts, raw in raw_messages(bag)}
+    offline = {(t, ts): raw for t, ts, raw in raw_messages(tmp_path / 'offline')}
+    loop = {T.fully_qualified(t.name) for t in T.LOOP if t is not T.TRUE_STATE}
+    assert {k: v for k, v in offline.items() if k[0] in loop} == {
+        k: v for k, v in graph.items() if k[0] in loop}
+    clocks = sorted(ts for t, ts in graph if t == '/clock')
+    assert clocks == list(range(0, int(DURATION_S * 1e9) + 1, 100_000_000))
+    assert not any(t in ('/hsv/true_state', '/hsv/controller/internals') for t, _ in graph)

@@ -3,44 +3,56 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.ros
 def test_reproduce_writes_report_and_figures(tmp_path):
     out, runs = tmp_path / 'docs', tmp_path / 'runs'
-    proc = subprocess.run([sys.executable, '-m', 'hsv_bringup.reproduce', '--duration', '2',
-                           '--out-dir', str(out), '--runs-dir', str(runs)],
-                          capture_output=True, text=True, timeout=900)
+    proc = subprocess.run([sys.executable, '-m', 'hsv_studies.reproduce', '--duration', '2',
+                           '--campaign-runs', '6', '--generations', '1', '--out-dir', str(out),
+                           '--runs-dir', str(runs)], capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = (out / 'results.md').read_text()
-    for heading in ('## Set 1: nominal', '## Set 2: disturbance and uncertainty',
-                    'paper-literal amplitude', '## Dispersion', '## What the adaptation did',
-                    "## Does the paper's claim hold on this vehicle?"):
-        assert heading in report
+    for heading in ('## Robustness: 6 paired draws', '### Worst case found by differential',
+                    '## Set 1: nominal', '## Set 2: disturbance and uncertainty',
+                    'paper-literal amplitude', '## The four ±20 % mass and inertia corners',
+                    '## What the adaptation did', "## Does the paper's claim hold on this "
+                    'vehicle?'):
+        assert heading in report, heading
     # every figure the report links exists and is a PNG
     links = re.findall(r'\]\((figures/[^)]+\.png)\)', report)
-    assert len(links) == 18
+    assert len(links) == 18 + 3
     for rel in links:
         assert (out / rel).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', rel
     data = json.loads((out / 'results.json').read_text())
     assert set(data['sets']) == {'nominal', 'disturbed', 'paper_literal'}
     assert len(data['dispersion']) == 8
+    assert data['campaign']['runs'] == 6
     # the numbers in the report are the computed ones
     rms = data['sets']['nominal']['backstepping']['rms_err_deg']
     assert f'{rms:.4g}' in report
+    p95 = data['campaign']['controllers']['adrc']['metrics']['max_err_deg']['p95']
+    assert f'ADRC {p95:.4g} deg' in report
 
 
 def test_readme_results_are_the_committed_reports_numbers():
-    """The README's results table is copied from docs/results.json (made by reproduce.sh)."""
-    from pathlib import Path
-    repo = Path(__file__).resolve().parents[1]
-    data = json.loads((repo / 'docs' / 'results.json').read_text())
-    readme = (repo / 'README.md').read_text()
+    """The README's results tables are copied from docs/results.json (made by reproduce.sh)."""
+    data = json.loads((REPO / 'docs' / 'results.json').read_text())
+    readme = (REPO / 'README.md').read_text()
     for name in ('nominal', 'disturbed', 'paper_literal'):
         for c in ('backstepping', 'adrc'):
             m = data['sets'][name][c]
             row = (f"| {c} | {m['rms_err_deg']:.4g} | {m['max_err_deg']:.4g} | "
                    f"{m['iae_deg_s']:.4g} | {m['energy_deg2_s']:.4g} | {m['fhat_err_rms']:.4g} |")
             assert row in readme, row
+    for c in ('backstepping', 'adrc'):
+        d = data['campaign']['controllers'][c]
+        q = d['metrics']['max_err_deg']
+        row = (f"| {c} | {q['p50']:.4g} | {q['p95']:.4g} | {q['max']:.4g} | "
+               f"{d['failures']['count']} of {d['runs']} |")
+        assert row in readme, row

@@ -91,11 +91,13 @@ def node_parameters(scenario: Scenario, controller: str, run_dir: Path,
                     opts: GraphOptions = GraphOptions()) -> dict[str, Any]:
     """Every node's configuration of the run (validated: raises ConfigError)."""
     cfgs = node_configs(scenario, controller)
-    plant = dataclasses.replace(cfgs.plant, clock_every=opts.clock_every,
-                                real_time_factor=opts.real_time_factor)
-    loop = {**loop_nodes(cfgs), 'plant': plant}
-    recorder = dataclasses.replace(recorder_config(scenario, controller, cfgs, run_dir, opts),
-                                   params_yaml=parameters_yaml(loop))
+    recorder = recorder_config(scenario, controller, cfgs, run_dir, opts)
+    unrecorded = ','.join(recorder.selection().excluded)   # no node waits for the recorder there
+    loop = {role: dataclasses.replace(cfg, unrecorded_topics=unrecorded)
+            for role, cfg in loop_nodes(cfgs).items()}
+    loop['plant'] = dataclasses.replace(loop['plant'], clock_every=opts.clock_every,
+                                        real_time_factor=opts.real_time_factor)
+    recorder = dataclasses.replace(recorder, params_yaml=parameters_yaml(loop))
     return {'recorder': recorder, **loop}
 
 

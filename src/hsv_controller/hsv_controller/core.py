@@ -34,6 +34,7 @@ class ControllerNodeConfig:
     law: str = param('backstepping', doc='control law', choices=LAWS)
     backstepping: BacksteppingConfig = param(BacksteppingConfig(), doc='eqs. (21)-(26)')
     adrc: AdrcConfig = param(AdrcConfig(), doc='eq. (36)')
+    unrecorded_topics: str = param('', doc=T.UNRECORDED_DOC)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -41,7 +42,7 @@ class ControllerNodeConfig:
 
     def keys_in_use(self) -> tuple[str, ...]:
         """Only the chosen law's section is read (and shown)."""
-        return ('sample_rate_hz', 'law', self.law)
+        return ('sample_rate_hz', 'law', self.law, 'unrecorded_topics')
 
 
 def describe_law(cfg: ControllerNodeConfig) -> str:

@@ -20,15 +20,17 @@ from hsv_msgs_py.rosnode import HsvNode, LoopInputs, ReadyGate, declare_config, 
 class ControllerNode(HsvNode):
     def __init__(self, cfg: ControllerNodeConfig | None = None, **kwargs) -> None:
         super().__init__('controller', **kwargs)
-        self.core = ControllerCore(cfg if cfg is not None
-                                   else declare_config(self, ControllerNodeConfig))
+        cfg = cfg if cfg is not None else declare_config(self, ControllerNodeConfig)
+        self.core = ControllerCore(cfg)
         self.get_logger().info(f'law: {self.core.describe()}')
         self.internals_codec = T.internals_codec(self.core.fields)
         self.fin_pub = self.create_publisher(JointState, T.FIN_CMD.name, loop_qos())
         self.internals_pub = self.create_publisher(JointState, T.INTERNALS.name, loop_qos())
         self.inputs = LoopInputs(self, self.on_sample)
-        self.gate = ReadyGate(self, [(self.fin_pub, len(T.FIN_CMD.subscribers)),
-                                     (self.internals_pub, len(T.INTERNALS.subscribers))],
+        off = cfg.unrecorded_topics
+        self.gate = ReadyGate(self, [(self.fin_pub, T.expected_subscribers(T.FIN_CMD, off)),
+                                     (self.internals_pub,
+                                      T.expected_subscribers(T.INTERNALS, off))],
                               [(s, 1) for s in self.inputs.subscriptions], role='controller')
 
     def on_sample(self, t_ns: int, ref: tuple, measured: tuple, est: tuple) -> None:

@@ -27,6 +27,7 @@ class EsoNodeConfig:
     sample_rate_hz: float = param(100.0, unit='Hz', doc='loop sample rate', lo=1.0, hi=1e4)
     eso: EsoConfig = param(EsoConfig(), doc='observer, eq. (15)')
     b0: B0Config = param(B0Config(), doc='input gain b0 = a4 (scheduled or live)')
+    unrecorded_topics: str = param('', doc=T.UNRECORDED_DOC)
 
     def __post_init__(self) -> None:
         validate(self)

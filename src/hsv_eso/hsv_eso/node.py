@@ -19,7 +19,8 @@ from hsv_msgs_py.rosnode import HsvNode, ReadyGate, StampSync, declare_config, l
 class EsoNode(HsvNode):
     def __init__(self, cfg: EsoNodeConfig | None = None, **kwargs) -> None:
         super().__init__('eso', **kwargs)
-        self.core = EsoCore(cfg if cfg is not None else declare_config(self, EsoNodeConfig))
+        cfg = cfg if cfg is not None else declare_config(self, EsoNodeConfig)
+        self.core = EsoCore(cfg)
         live = self.core.needs_flight_condition
         self.pub = self.create_publisher(JointState, T.ESTIMATE.name, loop_qos())
         self.sync = StampSync(['measured'] + (['true_state'] if live else []), self.on_sample)
@@ -29,7 +30,8 @@ class EsoNode(HsvNode):
             self.subs.append(self.create_subscription(
                 JointState, T.TRUE_STATE.name, self.guard(self.on_true_state), loop_qos(),
                 raw=True))
-        self.gate = ReadyGate(self, [(self.pub, len(T.ESTIMATE.subscribers))],
+        self.gate = ReadyGate(self, [(self.pub, T.expected_subscribers(
+                                  T.ESTIMATE, cfg.unrecorded_topics))],
                               [(s, 1) for s in self.subs], role='eso')
 
     def on_measured(self, raw: bytes) -> None:

@@ -277,6 +277,26 @@ def _decode(topic: Topic, raw: bytes, fn: Any) -> Any:
         raise LoopDataError(f'malformed {topic.name} message: {exc}') from None
 
 
+def unrecorded_names(unrecorded: str) -> set[str]:
+    """The set of contract topic names in a comma-separated list (as nodes get it)."""
+    return {n.strip().lstrip('/') if n.strip() != '/clock' else '/clock'
+            for n in unrecorded.split(',') if n.strip()}
+
+
+def expected_subscribers(topic: Topic, unrecorded: str = '', count: int | None = None) -> int:
+    """Subscriptions a publisher of ``topic`` waits for before the start: the contract's
+    subscriber roles (or ``count``), less the recorder when the run does not record the topic
+    (``unrecorded``: comma-separated topic names, from ``--record-topics/--record-exclude``)."""
+    n = len(topic.subscribers) if count is None else count
+    if 'recorder' in topic.subscribers and topic.name in unrecorded_names(unrecorded):
+        n -= 1
+    return max(n, 0)
+
+
+UNRECORDED_DOC = ('comma-separated contract topics this run does not record (the ready gate '
+                  'then waits for no recorder subscription on them)')
+
+
 def fully_qualified(name: str, namespace: str = '/') -> str:
     """A contract topic name resolved in ``namespace`` ('hsv/measured' -> '/hsv/measured')."""
     if name.startswith('/'):

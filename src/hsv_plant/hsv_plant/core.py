@@ -40,6 +40,7 @@ class PlantNodeConfig:
     real_time_factor: float = param(0.0, doc='pace the loop on the wall clock: 1.0 = real '
                                     'time, 2.0 twice as fast, 0 = as fast as possible', lo=0.0,
                                     hi=1e6)
+    unrecorded_topics: str = param('', doc=T.UNRECORDED_DOC)
 
     def __post_init__(self) -> None:
         validate(self)

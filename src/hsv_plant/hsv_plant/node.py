@@ -48,9 +48,13 @@ class PlantNode(HsvNode):
                                                 raw=True)
         self.ready_sub = self.create_subscription(String, T.READY.name, self.on_ready,
                                                   T.qos_profile(T.READY.qos))
-        true_subs = 1 + (cfg.b0.source == 'live')   # recorder (+ ESO for live b0)
-        self.gate = ReadyGate(self, [(self.clock_pub, 1), (self.true_pub, true_subs),
-                                     (self.meas_pub, cfg.measured_subscribers)],
+        off = cfg.unrecorded_topics
+        true_subs = T.expected_subscribers(     # recorder (+ the ESO for a live b0)
+            T.TRUE_STATE, off, 1 + (cfg.b0.source == 'live'))
+        self.gate = ReadyGate(self, [(self.clock_pub, T.expected_subscribers(T.CLOCK, off, 1)),
+                                     (self.true_pub, true_subs),
+                                     (self.meas_pub, T.expected_subscribers(
+                                         T.MEASURED, off, cfg.measured_subscribers))],
                               [(self.fin_sub, 1)], role='plant')
         self.waiting = {r.strip() for r in cfg.wait_for_roles.split(',') if r.strip()}
         self.timeout_s = cfg.startup_timeout_s

@@ -19,6 +19,7 @@ class ReferenceNodeConfig:
     initial_pitch_rad: float = param(0.0, unit='rad', doc='phi_0: the trim pitch at t = 0 '
                                      '(derived from the scenario by the run tools)',
                                      lo=-1.5, hi=1.5)
+    unrecorded_topics: str = param('', doc=T.UNRECORDED_DOC)
 
     def __post_init__(self) -> None:
         validate(self)

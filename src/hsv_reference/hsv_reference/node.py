@@ -24,13 +24,14 @@ from hsv_reference.core import ReferenceCore, ReferenceNodeConfig
 class ReferenceNode(HsvNode):
     def __init__(self, cfg: ReferenceNodeConfig | None = None, **kwargs) -> None:
         super().__init__('reference', **kwargs)
-        self.core = ReferenceCore(cfg if cfg is not None
-                                  else declare_config(self, ReferenceNodeConfig))
+        cfg = cfg if cfg is not None else declare_config(self, ReferenceNodeConfig)
+        self.core = ReferenceCore(cfg)
         self.get_logger().info(f'profile: {self.core.profile!r}')
         self.pub = self.create_publisher(JointTrajectory, T.REFERENCE.name, loop_qos())
         self.sub = self.create_subscription(JointState, T.MEASURED.name,
                                             self.guard(self.on_measured), loop_qos(), raw=True)
-        self.gate = ReadyGate(self, [(self.pub, len(T.REFERENCE.subscribers))], [(self.sub, 1)],
+        self.gate = ReadyGate(self, [(self.pub, T.expected_subscribers(
+                                  T.REFERENCE, cfg.unrecorded_topics))], [(self.sub, 1)],
                               role='reference')
 
     def publish(self, t_ns: int) -> None:

@@ -432,3 +432,19 @@ def test_reference_core_samples_the_profile_at_each_stamp():
         assert core.on_sample(t_ns) == profile.sample(t_ns / 1e9)
     with pytest.raises(ConfigError, match='initial_pitch_rad'):
         ReferenceNodeConfig(initial_pitch_rad=2.0)
+
+
+def test_keys_the_profile_does_not_use_are_rejected_and_not_shown():
+    """Issue: reference.waypoints_deg appeared in every scenario.yaml and the reentry profile
+    silently ignored it. A value for a key the chosen profile does not read is an error; the
+    resolved YAML shows only the keys the profile uses."""
+    from hsv_msgs_py.config import to_mapping
+    with pytest.raises(ConfigError) as err:
+        from_mapping(ReferenceConfig, {'profile': 'reentry', 'waypoints_deg': [0, 0, 10, 2]})
+    assert str(err.value) == ("waypoints_deg = (0.0, 0.0, 10.0, 2.0) is not used with profile = "
+                              "'reentry': allowed keys for it are profile, transition_s, "
+                              "sine_ramp")
+    shown = to_mapping(from_mapping(ReferenceConfig, {'profile': 'reentry'}))
+    assert 'waypoints_deg' not in shown and 'csv_file' not in shown
+    assert set(to_mapping(from_mapping(ReferenceConfig, {
+        'profile': 'waypoints', 'waypoints_deg': [0, 0, 10, 2]}))) >= {'waypoints_deg'}

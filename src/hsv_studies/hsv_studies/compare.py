@@ -59,7 +59,7 @@ class Compared:
     bag: Path
     info: dict[str, Any]
     run: RunData
-    metrics: Metrics
+    metrics: Metrics | None          # None: the bag lacks a topic the metrics need
     differs: dict[str, Any]          # the scenario values that differ between the runs
 
 
@@ -148,7 +148,12 @@ def load_runs(bag_paths: Sequence[Path | str]) -> tuple[list[Compared], tuple[fl
     out = []
     for lab, bag, run, diff in zip(labels, bags, runs, differs):
         c = crop(run, t0, t1)
-        out.append(Compared(lab, bag, run_info_of(run), c, metrics_of(c), diff))
+        try:
+            m = metrics_of(c)
+        except MissingTopics as exc:     # the figures still show what the bag holds
+            m = None
+            warnings.append(f'no metrics for {lab}: {exc}')
+        out.append(Compared(lab, bag, run_info_of(run), c, m, diff))
     return out, (t0, t1), warnings
 
 
@@ -165,7 +170,7 @@ def best_of(runs: list[Compared], tie_rel: float = TIE_REL) -> dict[str, list[st
     never wins)."""
     best: dict[str, list[str]] = {}
     for key, _lab, sense in COLUMNS:
-        vals = [(getattr(c.metrics, key), c.label) for c in runs]
+        vals = [(getattr(c.metrics, key), c.label) for c in runs if c.metrics is not None]
         finite = [v for v, _ in vals if math.isfinite(v)]
         if not finite:
             best[key] = []
@@ -211,7 +216,8 @@ def _json(runs: list[Compared], span: tuple[float, float], warnings: list[str],
                   'controller': c.info.get('controller'), 'law': c.info.get('law'),
                   'source': c.info.get('source'), 'bag': str(c.bag), 'differs': c.differs,
                   'run_info': c.info,
-                  'metrics': {k: _finite_or_none(v) for k, v in c.metrics.as_dict().items()}}
+                  'metrics': None if c.metrics is None else
+                  {k: _finite_or_none(v) for k, v in c.metrics.as_dict().items()}}
                  for c in runs],
         'best': best_of(runs),
         'figures': {k: str(v) for k, v in figures.items()},
@@ -237,7 +243,9 @@ def compare_runs(bag_paths: Sequence[Path | str], out_dir: Path | str,
             warn(w)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    table = format_table([(c.label, c.metrics) for c in runs], tie_rel=TIE_REL)
+    scored = [(c.label, c.metrics) for c in runs if c.metrics is not None]
+    table = (format_table(scored, tie_rel=TIE_REL) if scored else
+             'No run holds the topics the metrics need (see the warnings).')
     plotted = [Plotted(c.label, c.run, float(c.info.get('fin_limit_deg', 30.0))) for c in runs]
     figures, adaptive = write_figures(plotted, out)
     result = _json(runs, span, warnings, figures)
