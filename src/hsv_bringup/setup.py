@@ -27,7 +27,7 @@ setup(
     license='Apache-2.0',
     entry_points={'console_scripts': [
         'recorder_node = hsv_bringup.recorder:main',
-        'hsv-simulate = hsv_bringup.offline:main',
-        'hsv-run = hsv_bringup.run:main',
+        'hsv-simulate = hsv_bringup.offline:cli',
+        'hsv-run = hsv_bringup.run:cli',
     ]},
 )

@@ -27,6 +27,6 @@ setup(
     entry_points={'console_scripts': [
         'hsv-compare = hsv_studies.compare:main',
         'hsv-reproduce = hsv_studies.reproduce:main',
-        'hsv-campaign = hsv_studies.campaign:main',
+        'hsv-campaign = hsv_studies.campaign:cli',
     ]},
 )

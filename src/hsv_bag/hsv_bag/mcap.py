@@ -34,6 +34,10 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import BinaryIO
 
+import numpy as np
+
+from hsv_msgs_py.kernels import njit
+
 MAGIC = b'\x89MCAP0\r\n'
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL = 0x01, 0x02, 0x03, 0x04
 OP_MESSAGE, OP_CHUNK = 0x05, 0x06
@@ -460,6 +464,68 @@ def iter_chunk_messages(records: bytes, where: str
             yield cid, log, pub, body[MESSAGE_FIXED:]
 
 
+@njit
+def scan_messages(buf, known_ops):
+    """The Message records of one chunk's uncompressed records ``buf`` (uint8): (channel ids,
+    log times, payload starts, payload sizes, bad) where ``bad`` is the byte of the first
+    malformed record (-1: none). Record layout: opcode u8, length u64, body."""
+    n = buf.shape[0]
+    cap = n // (9 + MESSAGE_FIXED) + 1
+    cids = np.empty(cap, np.int64)
+    logs = np.empty(cap, np.int64)
+    starts = np.empty(cap, np.int64)
+    sizes = np.empty(cap, np.int64)
+    m, pos = 0, 0
+    while pos < n:
+        if pos + 9 > n:
+            return cids[:m], logs[:m], starts[:m], sizes[:m], pos
+        op = buf[pos]
+        length = 0
+        for b in range(8):
+            length |= np.int64(buf[pos + 1 + b]) << (8 * b)
+        if not known_ops[op] or length < 0 or pos + 9 + length > n:
+            return cids[:m], logs[:m], starts[:m], sizes[:m], pos
+        if op == OP_MESSAGE:
+            if length < MESSAGE_FIXED:
+                return cids[:m], logs[:m], starts[:m], sizes[:m], pos
+            body = pos + 9
+            cids[m] = np.int64(buf[body]) | (np.int64(buf[body + 1]) << 8)
+            t = 0
+            for b in range(8):
+                t |= np.int64(buf[body + 6 + b]) << (8 * b)
+            logs[m], starts[m], sizes[m] = t, body + MESSAGE_FIXED, length - MESSAGE_FIXED
+            m += 1
+        pos += 9 + length
+    return cids[:m], logs[:m], starts[:m], sizes[:m], -1
+
+
+_KNOWN_TABLE = np.zeros(256, dtype=np.bool_)
+
+
+def _chunk_messages(records: bytes, channel_ids: set[int] | None, where: str
+                    ) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """{channel: (log times, payloads)} of one chunk's records (see message_arrays)."""
+    if not _KNOWN_TABLE.any():
+        _KNOWN_TABLE[list(_KNOWN_OPS)] = True
+    buf = np.frombuffer(records, dtype=np.uint8)
+    cids, logs, starts, sizes, bad = scan_messages(buf, _KNOWN_TABLE)
+    if bad >= 0:
+        raise McapError(f'{where}: malformed record at byte {bad}')
+    out = {}
+    for cid in np.unique(cids):
+        if channel_ids is not None and int(cid) not in channel_ids:
+            continue
+        sel = cids == cid
+        st, sz = starts[sel], sizes[sel]
+        if sz.size and np.all(sz == sz[0]):
+            blocks = buf[st[:, None] + np.arange(sz[0], dtype=np.int64)]
+        else:
+            blocks = np.empty(len(st), dtype=object)
+            blocks[:] = [records[a:a + b] for a, b in zip(st.tolist(), sz.tolist())]
+        out[int(cid)] = (logs[sel], blocks)
+    return out
+
+
 class McapReader:
     """A closed MCAP file: summary, chunks with their CRCs checked, messages in file order."""
 
@@ -563,6 +629,22 @@ class McapReader:
                             yield cid, log, pub, data
                 except McapError as exc:
                     raise McapError(f'{exc}' + (f'; {self.hint}' if self.hint else '')) from None
+
+    def message_arrays(self, channel_ids: set[int] | None = None
+                       ) -> dict[int, tuple[np.ndarray, list[np.ndarray]]]:
+        """Every message per channel without a Python object per message: {channel id: (log
+        times (int64), [per chunk: (m, size) uint8 payloads of equal size, or an object array
+        of bytes when a chunk's sizes differ])}, in file order, chunks CRC checked."""
+        out: dict[int, tuple[list[np.ndarray], list[np.ndarray]]] = {}
+        with open(self.path, 'rb') as f:
+            for ci in sorted(self.contents.chunks, key=lambda c: c.chunk_start_offset):
+                records = self.chunk_records(ci, f)
+                for cid, (logs, blocks) in _chunk_messages(records, channel_ids,
+                                                           str(self.path)).items():
+                    dest = out.setdefault(cid, ([], []))
+                    dest[0].append(logs)
+                    dest[1].append(blocks)
+        return {cid: (np.concatenate(logs), blocks) for cid, (logs, blocks) in out.items()}
 
     def verify_data(self) -> bytes:
         """Check the data section's CRC (DataEnd): every byte before the summary, message

@@ -26,6 +26,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from hsv_bag import mcap
@@ -309,6 +310,22 @@ class Bag:
                 yield topic[0], log, data
         except McapError as exc:
             raise BagError(str(exc)) from None
+
+    def topic_arrays(self, topics: Sequence[str] | None = None
+                     ) -> dict[str, tuple[np.ndarray, list[np.ndarray]]]:
+        """{topic: (log times ns, per chunk its payloads)} (see McapReader.message_arrays):
+        the fast path of the bag tools, same messages and checks as :meth:`iter_raw`."""
+        wanted = None if topics is None else {cid for cid, (t, _) in self.topics.items()
+                                              if t in topics}
+        try:
+            found = self.reader.message_arrays(wanted)
+        except McapError as exc:
+            raise BagError(str(exc)) from None
+        unknown = [cid for cid in found if cid not in self.topics]
+        if unknown:
+            raise BagError(f'{self.path}: a message on unknown channel {unknown[0]}; '
+                           + RECOVER_HINT.format(bag=self.path))
+        return {self.topics[cid][0]: v for cid, v in found.items()}
 
 
 def open_bag(path: Path | str) -> Bag:

@@ -209,11 +209,23 @@ def _names_of(topic: str, decoded_names: Sequence[str] | None) -> list[str]:
     return list(decoded_names or ())
 
 
-def _decode_topic(topic: str, payloads: list[bytes], path: Path
+def _payloads(blocks: list[np.ndarray]) -> np.ndarray | list[bytes]:
+    """One (n, size) uint8 array when every message has the same size, else a list of bytes."""
+    if all(b.dtype == np.uint8 for b in blocks) and len({b.shape[1] for b in blocks}) == 1:
+        return np.concatenate(blocks)
+    return [bytes(m) if not isinstance(m, bytes) else m for b in blocks for m in b]
+
+
+def _decode_topic(topic: str, payloads: np.ndarray | list[bytes], path: Path
                   ) -> tuple[np.ndarray, list[str], np.ndarray]:
-    """(stamps, field names, values (n, k)) of one topic's messages."""
+    """(stamps, field names, values (n, k)) of one topic's messages ((n, size) uint8 when
+    they all have one size)."""
     codec = _CODECS.get(topic)
-    sizes = {len(p) for p in payloads}
+    if isinstance(payloads, np.ndarray):
+        raw, sizes = payloads, {payloads.shape[1]}
+        payloads = [m.tobytes() for m in raw[:1]]          # the first, to find the fields
+    else:
+        raw, sizes = None, {len(p) for p in payloads}
     if codec is None and len(sizes) == 1 and topic != T.CLOCK.name:
         try:                          # a named vector of fixed fields (controller internals)
             _t, jn, pos, vel, eff = decode_joint_state(payloads[0])
@@ -221,13 +233,18 @@ def _decode_topic(topic: str, payloads: list[bytes], path: Path
                 codec = T.internals_codec(jn)
         except (ValueError, IndexError, UnicodeDecodeError):
             codec = None
+    if raw is not None and codec is None:
+        payloads = [m.tobytes() for m in raw]              # decoded one by one below
     if codec is not None and len(sizes) == 1:
-        raw = np.frombuffer(b''.join(payloads), dtype=np.uint8).reshape(len(payloads), -1)
+        if raw is None:
+            raw = np.frombuffer(b''.join(payloads), dtype=np.uint8).reshape(len(payloads), -1)
         out = codec.decode_many(raw)
         if out is not None:
             names = codec.names if topic not in (T.REFERENCE.name,) else None
             return out[0], _names_of(topic, names), out[1]
     # Any other shape (e.g. a user's controller with other joint names): one by one.
+    if raw is not None and len(payloads) != len(raw):
+        payloads = [m.tobytes() for m in raw]
     stamps, rows, names = [], [], None
     try:
         for p in payloads:
@@ -264,16 +281,15 @@ def load_run(path: Path | str) -> RunData:
     """Read a run bag onto its sample grid (the stamps of ``hsv/measured``); NaN where a
     sample's message is missing. Needs ``hsv/measured``; every other topic is optional."""
     bag = open_bag(path)
-    by_topic: dict[str, list[bytes]] = {}
     contract = {}
     for name, _type in bag.topics.values():
         t = T.contract_topic(name)
         if t is not None:
             contract[name] = t.name
-    for name, _t, raw in bag.iter_raw(list(contract)):
-        by_topic.setdefault(contract[name], []).append(raw)
+    by_topic = {contract[name]: _payloads(blocks)
+                for name, (_logs, blocks) in bag.topic_arrays(list(contract)).items()}
     meas = by_topic.get(T.MEASURED.name)
-    if not meas:
+    if meas is None or not len(meas):
         raise BagError(f'{bag.path} is not a run bag: it holds no {T.MEASURED.name} messages')
     decoded = {topic: _decode_topic(topic, payloads, bag.path)
                for topic, payloads in by_topic.items() if topic not in (T.CLOCK.name,

@@ -258,3 +258,28 @@ def test_a_full_disk_closes_the_bag_with_its_complete_chunks(tmp_path, monkeypat
     assert len(got) == 4 * 3 * CHUNK_PERIOD_NS // PERIOD_NS          # four complete chunks
     assert not (tmp_path / 'bag' / '.reserve').exists()
     assert doctor(tmp_path / 'bag' / 'bag.mcap') == []
+
+
+def test_the_record_scanner_kernel_equals_its_py_func_and_the_reader(bag):
+    """mcap.scan_messages (compiled) = its .py_func on a chunk, a cut one and a corrupt one; and
+    the fast array path returns what the record-by-record reader returns."""
+    from hsv_bag.rosbag2 import open_bag
+    b = open_bag(bag)
+    reader = b.reader
+    ci = reader.contents.chunks[0]
+    with open(reader.path, 'rb') as f:
+        records = reader.chunk_records(ci, f)
+    known = np.zeros(256, dtype=np.bool_)
+    known[list(mcap._KNOWN_OPS)] = True
+    for data in (records, records[:len(records) // 2], records[:40] + b'\xff' + records[41:]):
+        buf = np.frombuffer(data, dtype=np.uint8)
+        got = mcap.scan_messages(buf, known)
+        want = mcap.scan_messages.py_func(buf, known)
+        assert all(np.array_equal(a, b) for a, b in zip(got[:4], want[:4])) and got[4] == want[4]
+    arrays = b.topic_arrays()
+    slow: dict[str, list] = {}
+    for topic, t_ns, raw in b.iter_raw():
+        slow.setdefault(topic, []).append((t_ns, raw))
+    for topic, (logs, blocks) in arrays.items():
+        flat = [bytes(m) for blk in blocks for m in blk]
+        assert list(zip(logs.tolist(), flat)) == slow[topic]

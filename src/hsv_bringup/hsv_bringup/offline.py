@@ -239,5 +239,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+
+def cli() -> None:
+    """The console entry point: :func:`main`, then exit without the interpreter's teardown."""
+    from hsv_msgs_py.status import exit_now
+    exit_now(main())
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    cli()

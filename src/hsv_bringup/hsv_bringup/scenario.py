@@ -202,7 +202,7 @@ def design_schedule(design: DesignConfig, reference: ReferenceConfig,
     """The design schedule of the nominal vehicle (cached: a campaign's runs share it)."""
     nominal = DesignSchedule.nominal_trim(design, earth)
     profile = make_profile(reference, nominal.pitch_rad)
-    return DesignSchedule(design, lambda t: profile.sample(t).phi_rad, earth=earth)
+    return DesignSchedule(design, profile.params, earth=earth)
 
 
 def node_configs(s: Scenario, controller: str) -> NodeConfigs:

@@ -328,7 +328,7 @@ def nominal_schedule():
     design = DesignConfig()
     phi0 = DesignSchedule.nominal_trim(design).pitch_rad
     profile = make_profile(ReferenceConfig(), phi0)
-    return DesignSchedule(design, lambda t: profile.sample(t).phi_rad)
+    return DesignSchedule(design, profile.params)
 
 
 def plant_models(times_s: Sequence[float] | None = None

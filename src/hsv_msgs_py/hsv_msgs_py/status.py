@@ -17,7 +17,7 @@ import os
 from typing import Any
 
 __all__ = ['STATUS_FD_VAR', 'report', 'parse', 'EXIT_OK', 'EXIT_FAILED', 'EXIT_CONFIG',
-           'EXIT_LOOP', 'EXIT_WATCHDOG', 'EXIT_INTERRUPTED']
+           'EXIT_LOOP', 'EXIT_WATCHDOG', 'EXIT_INTERRUPTED', 'exit_now']
 
 # The exit codes of every process of the product (nodes, run.sh, the tools), one table:
 EXIT_OK = 0              # done, or a clean external shutdown (Ctrl-C of a node, SIGTERM)
@@ -63,3 +63,17 @@ def parse(line: str) -> dict[str, Any] | None:
     except ValueError:
         return None
     return out if isinstance(out, dict) and 'kind' in out else None
+
+
+def exit_now(code: int) -> None:
+    """End a command-line process with ``code`` right away, after flushing its output: the
+    interpreter's teardown with the compiled kernels loaded takes about 0.35 s here (numba and
+    LLVM objects), which a command that is done does not need. For ``__main__`` and console
+    entry points only (never inside a library call or a test)."""
+    import sys
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code if isinstance(code, int) else 1)

@@ -105,8 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             design = DesignConfig(altitude_m=tp.altitude_m, speed_mps=tp.speed_mps,
                                   flight_path_deg=args.flight_path_deg)
             profile = reentry_profile(tp.pitch_rad, args.transition_s)
-            schedule = DesignSchedule(design, lambda t: profile.sample(t).phi_rad,
-                                      earth=args.earth)
+            schedule = DesignSchedule(design, profile.params, earth=args.earth)
             _print_schedule(schedule, args.transition_s, sys.stdout)
     except (_UsageError, ValueError) as exc:
         print(f'{_PROG}: error: ' + ' '.join(str(exc).split()), file=sys.stderr)  # one line

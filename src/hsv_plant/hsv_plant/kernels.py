@@ -36,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hsv_msgs_py.kernels import b0_radps2, njit
+from hsv_reference.kernels import reference_sample
 
 # Actuator models (PlantParams.actuator).
 ACT_IDEAL = 0       # the fin is the limited command, held over the sample
@@ -413,6 +414,52 @@ def plant_step(p, s, fin_cmd_rad):
     if status != 0:
         return s, status
     return PlantState(s.k + 1, v, th, w, ph, al, fin_act, fin_cmd_rad, u, fin_rate), STATUS_OK
+
+
+# ---------------------------------------------------------------------------------------------
+# The nominal trajectory of the design schedule (hsv_plant.schedule)
+
+NOMINAL_STEP_S = 0.01   # RK4 step of the nominal trajectory (the loop's sample period)
+
+
+@njit(inline='always')
+def _nominal_rhs(p, ref, t, speed, theta, h):
+    """(V̇, θ̇, ḣ, status) of eq. (1) for the nominal vehicle flown with the pitch on the
+    reference (α = φ_r − θ), the moment trimmed at that α (ω = 0, no M_gz)."""
+    alpha = reference_sample(ref, t)[0] - theta
+    fin = moment_trim_fin_rad(alpha, 0.0, speed, p.chord_m, p.fin_slope_per_rad)
+    d = state_derivative(t, speed, theta, 0.0, theta + alpha, h, 0.0, fin, p)
+    return d[0], d[1], d[4], d[6]
+
+
+@njit
+def nominal_trajectory(p, ref, speed_mps, theta_rad, altitude_m, times_s, step_s):
+    """(V, θ, h) of the nominal trajectory at each of ``times_s`` (increasing, >= 0), from
+    (V, θ, h) at t = 0: classical RK4 of ``step_s``, each interval's step shortened to land
+    on its time. Returns (states (n, 3), status, t of the failing step)."""
+    out = np.full((times_s.shape[0], 3), np.nan)
+    t, v, th, h = 0.0, speed_mps, theta_rad, altitude_m
+    for i in range(times_s.shape[0]):
+        n = int(math.ceil((times_s[i] - t) / step_s - 1e-9))
+        dt = (times_s[i] - t) / n if n > 0 else 0.0
+        for j in range(n):
+            ta = t + j * dt
+            a1, b1, c1, s1 = _nominal_rhs(p, ref, ta, v, th, h)
+            a2, b2, c2, s2 = _nominal_rhs(p, ref, ta + 0.5 * dt, v + 0.5 * dt * a1,
+                                          th + 0.5 * dt * b1, h + 0.5 * dt * c1)
+            a3, b3, c3, s3 = _nominal_rhs(p, ref, ta + 0.5 * dt, v + 0.5 * dt * a2,
+                                          th + 0.5 * dt * b2, h + 0.5 * dt * c2)
+            a4, b4, c4, s4 = _nominal_rhs(p, ref, ta + dt, v + dt * a3, th + dt * b3,
+                                          h + dt * c3)
+            status = s1 | s2 | s3 | s4
+            if status != STATUS_OK:
+                return out, status, ta
+            v += dt / 6.0 * (a1 + 2.0 * (a2 + a3) + a4)
+            th += dt / 6.0 * (b1 + 2.0 * (b2 + b3) + b4)
+            h += dt / 6.0 * (c1 + 2.0 * (c2 + c3) + c4)
+        t = times_s[i]
+        out[i, 0], out[i, 1], out[i, 2] = v, th, h
+    return out, STATUS_OK, 0.0
 
 
 @njit

@@ -6,8 +6,9 @@ eq. (1) (V, θ, h) of the **nominal vehicle** (nominal mass and inertia, whateve
 uncertainty), started at the design condition (``design.altitude_m``, ``speed_mps``,
 ``flight_path_deg``; by default the scenario's initial condition) and flown with the pitch
 exactly on the reference, α = φ_r(t) − θ, where the reference starts at the nominal vehicle's
-own trim pitch there (:meth:`DesignSchedule.nominal_trim`). It is integrated with solve_ivp
-(DOP853). At each feature time the moment is trimmed (fin with ω̇ = 0 at that α, ω = 0, no M_gz)
+own trim pitch there (:meth:`DesignSchedule.nominal_trim`). It is integrated by the compiled
+kernel :func:`hsv_plant.kernels.nominal_trajectory` (classical RK4, 0.01 s steps, on the plant's
+own state derivative). At each feature time the moment is trimmed (fin with ω̇ = 0 at that α, ω = 0, no M_gz)
 and the coefficients of eqs. (3)-(6) are computed there (docs/model.md, "Design schedule").
 
 So the schedule is a design product that knows nothing of the true plant: a heavier plant trims
@@ -23,23 +24,21 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from typing import NamedTuple
 
 from hsv_msgs_py.b0 import B0Config
 from hsv_msgs_py.config import ConfigError, param, strictly_increasing, validate
+from hsv_msgs_py.kernels import as_float_array
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import ALTITUDE_RANGE_M, density_and_speed_of_sound
 from hsv_plant.dynamics import PlantConfig, compile_plant, dynamic_pressure_pa, status_message
 from hsv_plant.linearize import LinearCoefficients, fin_effectiveness_radps2, linear_coefficients
 from hsv_plant.trim import TrimPoint, moment_trim_fin_rad, trim
 from hsv_plant.vehicle import WingedCone
+from hsv_reference.kernels import ReferenceParams, reference_sample
 
 __all__ = ['DesignConfig', 'DesignSchedule', 'ScheduleRow']
 
-_RTOL = 1e-10                    # nominal trajectory tolerances (V, θ, h)
-_ATOL = (1e-7, 1e-12, 1e-6)
-_MAX_STEP_S = 0.5                # do not step over a 1 s "abrupt" reference transition
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,51 +83,30 @@ class ScheduleRow(NamedTuple):
 class DesignSchedule:
     """Feature-point schedule of a1..a7 and b0 along the nominal trajectory.
 
-    ``pitch_ref_rad(t)`` is the reference pitch φ_r(t) [rad] of the nominal trajectory, which
-    starts at :meth:`nominal_trim`'s pitch (a callable, so this module does not depend on
-    hsv_reference).
+    ``reference`` is the compiled reference profile φ_r(t)
+    (:class:`hsv_reference.kernels.ReferenceParams`) of the nominal trajectory, which starts at
+    :meth:`nominal_trim`'s pitch.
     """
 
-    def __init__(self, design: DesignConfig, pitch_ref_rad: Callable[[float], float],
+    def __init__(self, design: DesignConfig, reference: ReferenceParams,
                  vehicle: WingedCone = WingedCone(), earth: str = 'flat') -> None:
         self.design = design
         self.vehicle = vehicle
         self.earth = earth
         times = [float(t) for t in design.feature_times_s]
         params = compile_plant(PlantConfig(earth=earth), 1.0, vehicle)      # nominal vehicle
-        chord, c_e = vehicle.chord_m, vehicle.fin_moment_slope_per_rad
-
-        def rhs(t, y):
-            speed, theta, h = (float(v) for v in y)
-            alpha = pitch_ref_rad(t) - theta
-            fin = K.moment_trim_fin_rad(alpha, 0.0, speed, chord, c_e)
-            d = K.state_derivative(float(t), speed, theta, 0.0, theta + alpha, h, 0.0, fin,
-                                   params)
-            if d[6] != K.STATUS_OK:
-                raise ValueError(status_message(
-                    d[6], f'state on the nominal trajectory at t = {t:.3f} s'))
-            return d[0], d[1], d[4]
-
-        y0 = (design.speed_mps, math.radians(design.flight_path_deg), design.altitude_m)
-        if times[-1] > 0.0:
-            from scipy.integrate import solve_ivp
-
-            try:
-                sol = solve_ivp(rhs, (0.0, times[-1]), y0, method='DOP853', t_eval=times,
-                                rtol=_RTOL, atol=_ATOL, max_step=_MAX_STEP_S)
-            except ValueError as exc:
-                raise ValueError(f'design schedule: {exc} (the schedule is integrated to the '
-                                 f'last feature time, {times[-1]:g} s)') from None
-            if sol.status != 0:
-                raise ValueError(f'design schedule: nominal trajectory integration failed: '
-                                 f'{sol.message}')
-            states = [tuple(float(v) for v in sol.y[:, i]) for i in range(len(times))]
-        else:
-            states = [y0]
+        states, status, t_bad = K.nominal_trajectory(
+            params, reference, float(design.speed_mps), math.radians(design.flight_path_deg),
+            float(design.altitude_m), as_float_array(times), K.NOMINAL_STEP_S)
+        if status != K.STATUS_OK:
+            raise ValueError('design schedule: ' + status_message(
+                status, f'plant state on the nominal trajectory at t = {t_bad:.3f} s')
+                + f' (the schedule is integrated to the last feature time, {times[-1]:g} s)')
+        states = [tuple(float(v) for v in row) for row in states]
 
         rows = []
         for t, (speed, theta, h) in zip(times, states):
-            alpha = float(pitch_ref_rad(t)) - theta
+            alpha = float(reference_sample(reference, t)[0]) - theta
             rho, sound = density_and_speed_of_sound(h)
             rows.append(ScheduleRow(
                 t_s=t, altitude_m=h, speed_mps=speed, mach=speed / sound,

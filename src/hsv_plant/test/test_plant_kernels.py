@@ -424,6 +424,35 @@ def _():
     ]
 
 
+def _reentry(phi0: float = 0.0576, transition_s: float = 10.0):
+    from hsv_reference.profiles import reentry_profile
+    return reentry_profile(phi0, transition_s).params
+
+
+@cases('_nominal_rhs')
+def _():
+    p = params()
+    ref = _reentry()
+    return [('at trim', (p, ref, 0.0, 4590.0, 0.0, 33_528.0), ok),
+            ('in a transition', (p, ref, 25.0, 4580.0, 0.001, 33_600.0), ok),
+            ('above the table', (p, ref, 5.0, 4590.0, 0.0, 9e4),
+             lambda r: r[-1] == K.STATUS_ALTITUDE_RANGE)]
+
+
+@cases('nominal_trajectory')
+def _():
+    p, sph = params(), params(earth='spherical')
+    ref = _reentry()
+    times = as_float_array([0.0, 35.0, 45.0, 150.0])
+    return [('flat, 0.01 s steps', (p, ref, 4590.0, 0.0, 33_528.0, times, 0.01),
+             lambda r: r[1] == K.STATUS_OK and r[0][0, 2] == 33_528.0),
+            ('spherical, odd step', (sph, ref, 4590.0, 0.0, 33_528.0, times, 0.0137),
+             lambda r: r[1] == K.STATUS_OK),
+            ('a dive leaves the table', (p, _reentry(-0.8), 4590.0, -0.8, 33_528.0,
+                                         as_float_array([0.0, 100.0]), 0.01),
+             lambda r: r[1] == K.STATUS_ALTITUDE_RANGE and 0.0 < r[2] < 100.0)]
+
+
 def test_every_kernel_has_cases():
     assert _kernels(K) == set(CASES)
 

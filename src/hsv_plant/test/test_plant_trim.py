@@ -27,6 +27,7 @@ from hsv_plant.linearize import fin_effectiveness_radps2, linear_coefficients
 from hsv_plant.schedule import DesignConfig, DesignSchedule
 from hsv_plant.trim import TRIM_RESIDUAL_TOLERANCE, moment_trim_fin_rad, trim
 from hsv_plant.vehicle import FT_M, WingedCone, aero_coefficients
+from hsv_reference.profiles import reentry_profile, waypoint_profile
 
 VEHICLE = WingedCone()
 # q̄ from ambiance sits 5e-6 below the note's exactly chained US76 (112 160.4 vs 112 161 Pa).
@@ -165,10 +166,20 @@ def reentry_reference(phi0: float, transition_s: float = 10.0):
     return phi
 
 
+def product_reentry(phi0: float, transition_s: float = 10.0):
+    """The product's compiled reentry reference (the independent one above checks it)."""
+    return reentry_profile(phi0, transition_s).params
+
+
+def constant(phi: float):
+    """A constant pitch reference φ_r(t) = phi (one waypoint)."""
+    return waypoint_profile([(0.0, phi)]).params
+
+
 @pytest.fixture(scope='module')
 def schedule():
     tp = DesignSchedule.nominal_trim(DesignConfig())
-    return DesignSchedule(DesignConfig(), reentry_reference(tp.pitch_rad))
+    return DesignSchedule(DesignConfig(), product_reentry(tp.pitch_rad))
 
 
 def test_design_config_validation():
@@ -212,7 +223,7 @@ def test_schedule_starts_at_its_design_condition():
     design = DesignConfig(altitude_m=34_000.0, speed_mps=4500.0, flight_path_deg=0.5,
                           feature_times_s=(0.0, 10.0))
     tp = DesignSchedule.nominal_trim(design)
-    first = DesignSchedule(design, lambda t: tp.pitch_rad).table()[0]
+    first = DesignSchedule(design, constant(tp.pitch_rad)).table()[0]
     assert (first.altitude_m, first.speed_mps) == (34_000.0, 4500.0)
     assert first.flight_path_rad == math.radians(0.5)
     assert first.alpha_rad == pytest.approx(tp.alpha_rad, rel=SAME_TRIM_REL_TOL)
@@ -220,7 +231,7 @@ def test_schedule_starts_at_its_design_condition():
 
 def test_a_single_feature_time_at_zero_is_the_design_point():
     tp = DesignSchedule.nominal_trim(DesignConfig())
-    single = DesignSchedule(DesignConfig(feature_times_s=(0.0,)), lambda t: tp.pitch_rad)
+    single = DesignSchedule(DesignConfig(feature_times_s=(0.0,)), constant(tp.pitch_rad))
     (row,) = single.table()
     assert (row.t_s, row.altitude_m, row.speed_mps) == (0.0, 33_528.0, 4590.0)
     assert_printed(single.a4_radps2[0], '2.8166')
@@ -288,8 +299,8 @@ def test_b0_follows_its_source(schedule):
     table = compile_b0(schedule.b0_config())
     for q in (1.0e3, row.dynamic_pressure_pa):                              # ignores q̄
         assert b0_radps2(table, 40.0, q) == schedule.coefficients_at(40.0).a4
-    phi_r = reentry_reference(trim(33_528.0, 4590.0, 0.0).pitch_rad)
-    live = DesignSchedule(DesignConfig(b0_source='live'), phi_r)
+    live = DesignSchedule(DesignConfig(b0_source='live'),
+                          product_reentry(trim(33_528.0, 4590.0, 0.0).pitch_rad))
     assert live.b0_config().source == 'live'
     live_table = compile_b0(live.b0_config())
     for t in (0.0, 123.0):                                                   # ignores t
@@ -325,8 +336,7 @@ def test_schedule_depends_on_the_nominal_vehicle_only():
     plant's mass and inertia; the heavier plant itself starts at its own trim pitch."""
     design = DesignConfig()
     nominal = DesignSchedule.nominal_trim(design)
-    profile_ref = reentry_reference(nominal.pitch_rad, transition_s=1.0)
-    a4 = DesignSchedule(design, profile_ref).a4_radps2
+    a4 = DesignSchedule(design, product_reentry(nominal.pitch_rad, 1.0)).a4_radps2
     print('\ndisturbed design a4: ' + ', '.join(f'{v:.6f}' for v in a4))
     assert a4 == pytest.approx(DISTURBED_A4, abs=DISTURBED_A4_ABS_TOL)
     assert_printed(a4[5], '2.0912')                   # the 100 s value: 2.09124 here
@@ -339,11 +349,11 @@ def test_schedule_is_integrated_to_the_last_feature_time():
     """No run duration enters the schedule: it always reaches its last feature time, and an
     integration failure there says so in one line."""
     tp = DesignSchedule.nominal_trim(DesignConfig())
-    sched = DesignSchedule(DesignConfig(), reentry_reference(tp.pitch_rad))
+    sched = DesignSchedule(DesignConfig(), product_reentry(tp.pitch_rad))
     assert sched.feature_times_s == DesignConfig().feature_times_s
     assert sched.table()[-1].t_s == 150.0
     with pytest.raises(ValueError) as info:
-        DesignSchedule(DesignConfig(feature_times_s=(0.0, 100.0)), lambda t: -0.5)
+        DesignSchedule(DesignConfig(feature_times_s=(0.0, 100.0)), constant(-0.5))
     text = str(info.value)
     assert '\n' not in text and 'design schedule' in text and '100 s' in text
     assert 'US Standard Atmosphere' in text
