@@ -97,7 +97,7 @@ def writer_section(n: int) -> None:
     from hsv_bringup.scenario import load_scenario
 
     run = run_trace(load_scenario('disturbed'), 'backstepping')
-    msgs = bag_messages(run)
+    msgs = [(topic, rows[0:len(rows)]) for topic, rows in bag_messages(run)]   # encoded once
     total = sum(len(p) for _, p in msgs)
 
     def ours(compression: str) -> tuple[float, int]:

@@ -30,7 +30,7 @@ import dataclasses
 import os
 import struct
 import zlib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import BinaryIO
 
@@ -224,9 +224,38 @@ class McapWriter:
         """Write one chunk of Message records (their bytes, in the order they were written)
         and its message indexes: ``index`` maps channel id to (log time, offset of the record
         within ``records``) pairs."""
-        crc = zlib.crc32(records)
-        data = self._compress(records) if self._compress else records
-        body = (_CHUNK_HEAD.pack(start_ns, end_ns, len(records), crc)
+        crc, data = self._prepare(records)
+        self._append(len(records), crc, data, index, start_ns, end_ns)
+
+    def _prepare(self, records: bytes) -> tuple[int, bytes]:
+        """(CRC, compressed bytes) of a chunk's records (thread-safe: zlib and zstd release
+        the GIL, so chunks can be prepared in parallel)."""
+        return zlib.crc32(records), self._compress(records) if self._compress else records
+
+    def add_chunks(self, chunks: Iterable[tuple[bytes, Mapping[int, Sequence[tuple[int, int]]],
+                                                int, int]], batch: int = 64) -> None:
+        """:meth:`add_chunk` for each of ``chunks`` in order (the bytes on disk are the same as
+        one by one). A pool compresses one batch while the caller's iterator produces the
+        next (zlib and zstd release the GIL): on two cores compression costs little wall
+        time."""
+        from concurrent.futures import ThreadPoolExecutor
+        from itertools import islice
+        it, prev = iter(chunks), []
+        with ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1))) as pool:
+            while True:
+                part = list(islice(it, batch))
+                futures = [pool.submit(self._prepare, c[0]) for c in part]
+                for (records, index, start, end), fut in prev:
+                    crc, data = fut.result()
+                    self._append(len(records), crc, data, index, start, end)
+                if not part:
+                    return
+                prev = list(zip(part, futures))
+
+    def _append(self, size: int, crc: int, data: bytes,
+                index: Mapping[int, Sequence[tuple[int, int]]], start_ns: int,
+                end_ns: int) -> None:
+        body = (_CHUNK_HEAD.pack(start_ns, end_ns, size, crc)
                 + _string(self.compression) + _U64.pack(len(data)))
         chunk = _REC.pack(OP_CHUNK, len(body) + len(data)) + body
         chunk_start = self._offset
@@ -257,7 +286,7 @@ class McapWriter:
         self._chunk_indexes.append(ChunkIndex(
             start_ns, end_ns, chunk_start, len(chunk) + len(data), offsets,
             self._offset - chunk_start - len(chunk) - len(data), self.compression, len(data),
-            len(records)))
+            size))
         st = self._stats
         if st.message_count == 0 or start_ns < st.start:
             st.start = start_ns

@@ -199,6 +199,19 @@ class BagWriter:
             self._close_after_error()
             raise
 
+    def write_chunks(self, chunks: Sequence[tuple[bytes, Mapping[int, Sequence[tuple[int, int]]],
+                                                  int, int]]) -> None:
+        """:meth:`write_chunk` for many chunks at once, compressed on every core."""
+        if self.closed:
+            raise BagError(f'bag {self.path} is closed')
+        try:
+            self._mcap.add_chunks(chunks)
+            self._grow_reserve()
+        except OSError as exc:
+            self.error = exc
+            self._close_after_error()
+            raise
+
     def _close_after_error(self) -> None:
         (self.path / RESERVE_NAME).unlink(missing_ok=True)
         try:

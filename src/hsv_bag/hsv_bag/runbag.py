@@ -12,7 +12,7 @@ the run description (:data:`RUN_KEY`) and every node's ROS parameters (:data:`PA
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +40,23 @@ def run_topics(topics: Sequence[T.Topic] = T.RECORDED, namespace: str = '/') -> 
             for t in topics]
 
 
+class EncodedRows:
+    """The serialized messages of one topic for a whole run, encoded on demand: ``rows[a:b]``
+    is ``encode(a, b)``, the (b − a, size) uint8 messages of samples a..b−1. :meth:`RunBagWriter.
+    write_run` takes it beside plain arrays and encodes block by block (cache-friendly)."""
+
+    def __init__(self, n: int, size: int, encode: Callable[[int, int], np.ndarray]) -> None:
+        self.shape = (n, size)
+        self._encode = encode
+
+    def __getitem__(self, sl: slice) -> np.ndarray:
+        a, b, _ = sl.indices(self.shape[0])
+        return self._encode(a, b)
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+
 class RunBagWriter:
     """Write a run bag; closed (readable) on exit of the ``with`` block and by :meth:`close`.
 
@@ -61,8 +78,6 @@ class RunBagWriter:
         self._start = self._end = 0
         self._last_ns = -1
         self.count = 0               # messages accepted
-        self.written = 0             # messages in chunks on disk
-        self._in_chunk = 0
         self.last_ns = -1            # stamp of the newest sample accepted
 
     @property
@@ -93,20 +108,17 @@ class RunBagWriter:
         self._end = t_ns
         self._last_ns = self.last_ns = t_ns
         self.count += len(items)
-        self._in_chunk += len(items)
 
     def _flush(self) -> None:
         if self._chunk:
             self._bag.write_chunk(bytes(self._chunk), self._index, self._start, self._end)
             self._chunk = bytearray()
             self._index = {}
-            self.written += self._in_chunk
-            self._in_chunk = 0
 
     def write_run(self, t_ns: np.ndarray, messages: Sequence[tuple[str, np.ndarray]]) -> None:
         """Every sample of a run at once: ``messages`` are (topic, (n, size) uint8 serialized
         messages, one per sample), in the sample's topic order. Same bytes as
-        :meth:`write_sample` sample by sample."""
+        :meth:`write_sample` sample by sample; the chunks are compressed on every core."""
         t_ns = np.asarray(t_ns, dtype=np.int64)
         n = len(t_ns)
         if n == 0:
@@ -114,35 +126,42 @@ class RunBagWriter:
         if t_ns[0] < self._last_ns or np.any(np.diff(t_ns) < 0):
             raise ValueError('a run bag is written in log-time order')
         self._flush()
-        blocks, offsets = [], []
-        width = 0
-        for topic, payload in messages:
-            size = payload.shape[1]
-            head = np.zeros(n, dtype=np.dtype({
-                'names': ['op', 'len', 'cid', 'seq', 'log', 'pub'],
-                'formats': ['u1', '<u8', '<u2', '<u4', '<u8', '<u8'],
-                'offsets': [0, 1, 9, 11, 15, 23], 'itemsize': MESSAGE_HEADER.size}))
-            head['op'] = OP_MESSAGE
-            head['len'] = MESSAGE_FIXED + size
-            head['cid'] = self._cids[topic]
-            head['log'] = t_ns
-            head['pub'] = t_ns
-            blocks.append(head.view(np.uint8).reshape(n, MESSAGE_HEADER.size))
-            blocks.append(payload)
-            offsets.append((self._cids[topic], width))
-            width += MESSAGE_HEADER.size + size
-        rows = np.ascontiguousarray(np.concatenate(blocks, axis=1))
+        width = sum(MESSAGE_HEADER.size + payload.shape[1] for _, payload in messages)
         periods = t_ns // CHUNK_PERIOD_NS
         cuts = np.flatnonzero(np.diff(periods)) + 1
-        for a, b in zip(np.r_[0, cuts], np.r_[cuts, n]):
-            local = np.arange(b - a, dtype=np.uint64) * np.uint64(width)
-            index = {cid: np.stack([t_ns[a:b].astype(np.uint64), local + np.uint64(off)], axis=1)
-                     for cid, off in offsets}
-            self._bag.write_chunk(rows[a:b].tobytes(), index, int(t_ns[a]), int(t_ns[b - 1]))
-            self.written += (b - a) * len(messages)
+        bounds = list(zip(np.r_[0, cuts].tolist(), np.r_[cuts, n].tolist()))
+        self._bag.write_chunks(self._chunks(t_ns, messages, width, bounds))
         self.count += n * len(messages)
         self._last_ns = self.last_ns = int(t_ns[-1])
         self._period = int(periods[-1])
+
+    def _chunks(self, t_ns: np.ndarray, messages: Sequence[tuple[str, np.ndarray]], width: int,
+                bounds: list[tuple[int, int]], block: int = 64):
+        """The chunks of :meth:`write_run`, their records built ``block`` chunks at a time
+        (one sample's records per row of a (samples, width) array, filled column-wise: the
+        block stays in the cache)."""
+        head = MESSAGE_HEADER.size
+        for g in range(0, len(bounds), block):
+            group = bounds[g:g + block]
+            a0, b0 = group[0][0], group[-1][1]
+            rows = np.empty((b0 - a0, width), dtype=np.uint8)
+            stamp = t_ns[a0:b0].astype('<u8').view(np.uint8).reshape(b0 - a0, 8)
+            offsets, col = [], 0
+            for topic, payload in messages:
+                size = payload.shape[1]
+                rows[:, col:col + head] = np.frombuffer(MESSAGE_HEADER.pack(
+                    OP_MESSAGE, MESSAGE_FIXED + size, self._cids[topic], 0, 0, 0), np.uint8)
+                rows[:, col + 15:col + 23] = stamp                          # log time
+                rows[:, col + 23:col + 31] = stamp                          # publish time
+                rows[:, col + head:col + head + size] = payload[a0:b0]
+                offsets.append((self._cids[topic], col))
+                col += head + size
+            for a, b in group:
+                local = np.arange(b - a, dtype=np.uint64) * np.uint64(width)
+                stamps = t_ns[a:b].astype(np.uint64)
+                index = {cid: np.stack([stamps, local + np.uint64(off)], axis=1)
+                         for cid, off in offsets}
+                yield rows[a - a0:b - a0].reshape(-1), index, int(t_ns[a]), int(t_ns[b - 1])
 
     def close(self, custom_data: Mapping[str, str] | None = None) -> None:
         """Write the last chunk, the summary and metadata.yaml (``custom_data`` updates keys).
@@ -158,6 +177,11 @@ class RunBagWriter:
     @property
     def error(self) -> OSError | None:
         return self._bag.error
+
+    @property
+    def written(self) -> int:
+        """Messages in chunks on disk (accepted ones may still wait in the open chunk)."""
+        return self._bag.message_count
 
     def __enter__(self) -> RunBagWriter:
         return self

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY, RunBagWriter, RunData
+from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY, EncodedRows, RunBagWriter, RunData
 from hsv_bringup import loop as L
 from hsv_bringup.metrics import Metrics, metrics_from_acc
 from hsv_bringup.scenario import Scenario, loop_nodes, node_configs, parameters_yaml, run_info
@@ -90,8 +90,9 @@ def run_trace(scenario: Scenario, controller: str,
     return OfflineRun(scenario, controller, law, info, t_ns, trace[:done], metrics, failure)
 
 
-def bag_messages(run: OfflineRun) -> list[tuple[str, np.ndarray]]:
-    """Every sample's serialized messages, per topic in the contract's order."""
+def bag_messages(run: OfflineRun) -> list[tuple[str, EncodedRows]]:
+    """Every sample's serialized messages, per topic in the contract's order (encoded block
+    by block as the bag writer asks for them)."""
     t, tr = run.t_ns, run.trace
     fields = INTERNALS_FIELDS[run.controller]
     cols = {T.MEASURED.name: (L.TR_MEASURED, len(L.MEASURED_COLUMNS), T.MEASURED_CODEC),
@@ -103,10 +104,13 @@ def bag_messages(run: OfflineRun) -> list[tuple[str, np.ndarray]]:
     out = []
     for topic in T.RECORDED:
         if topic is T.CLOCK:
-            out.append((topic.name, T.CLOCK_CODEC.encode_many(t)))
+            out.append((topic.name, EncodedRows(len(t), T.CLOCK_CODEC.layout.size,
+                                                lambda a, b: T.CLOCK_CODEC.encode_many(t[a:b]))))
             continue
-        first, n, codec = cols[topic.name]
-        out.append((topic.name, codec.encode_many(t, tr[:, first:first + n])))
+        first, k, codec = cols[topic.name]
+        out.append((topic.name, EncodedRows(
+            len(t), codec.layout.size,
+            lambda a, b, c=codec, f=first, k=k: c.encode_many(t[a:b], tr[a:b, f:f + k]))))
     return out
 
 

@@ -142,14 +142,17 @@ def test_a_run_leaving_the_fit_box_says_so_everywhere(tmp_path):
 
 
 def test_a_run_that_leaves_the_model_stops_with_its_bag_readable(tmp_path):
-    """A 60° dive leaves the atmosphere table at t = 10.02 s: the run stops there with a
-    one-line error, and its bag holds every complete sample (the design stays level)."""
+    """A 60° dive leaves the atmosphere table at t = 10.86 s: the run stops there with a
+    one-line error, and its bag holds every complete sample (the design stays level). The
+    dive's saturated, statically unstable flight into dense air amplifies any difference: the
+    schedule's last-digit change (DOP853 -> compiled RK4, 1.6e-9 relative) moved this time from
+    10.02 s; it is pinned here as a regression value, not as physics."""
     s = load_scenario('nominal', ['initial.flight_path_deg=-60', 'initial.trim=false',
                                   'initial.alpha_deg=3', 'design.flight_path_deg=0'])
     with pytest.raises(LoopFailure) as err:
         simulate(s, 'adrc', tmp_path / 'bag')
     text = str(err.value)
     assert '\n' not in text and 'left the US Standard Atmosphere 1976 table' in text
-    assert 'stopped after t = 10.02 s' in text and 'bag closed up to t = 10.02 s' in text
+    assert 'stopped after t = 10.86 s' in text and 'bag closed up to t = 10.86 s' in text
     run = load_run(tmp_path / 'bag')
-    assert len(run.t_s) == 1003 and run.t_s[-1] == pytest.approx(10.02)
+    assert len(run.t_s) == 1087 and run.t_s[-1] == pytest.approx(10.86)

@@ -91,6 +91,7 @@ class _Layout:
         assert self.struct.size == self.size
         self.stamp_offset = stamp_offset
         self.value_offsets = [off + 8 * i for off, n in double_runs for i in range(n)]
+        self.runs = [(off, n) for off, n in double_runs if n]
         names = ['sec', 'nsec'] + [f'v{i}' for i in range(len(self.value_offsets))]
         self.dtype = np.dtype({'names': names,
                                'formats': ['<i4', '<u4'] + ['<f8'] * len(self.value_offsets),
@@ -104,16 +105,23 @@ class _Layout:
         self._const_bytes = np.frombuffer(template, dtype=np.uint8)[mask]
 
     def encode_many(self, t_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
-        """(n, size) uint8: the messages of stamps ``t_ns`` with ``values`` (n, k) in order."""
+        """(n, size) uint8: the messages of stamps ``t_ns`` with ``values`` (n, k) in order
+        (each run of doubles copied as one block: byte-identical to encoding one by one)."""
         n = len(t_ns)
-        out = np.empty(n, dtype=self.dtype)
-        out.view(np.uint8).reshape(n, self.size)[:] = np.frombuffer(self.template, np.uint8)
+        raw = np.empty((n, self.size), dtype=np.uint8)
+        raw[:] = np.frombuffer(self.template, np.uint8)
         sec, nsec = np.divmod(np.asarray(t_ns, dtype=np.int64), NS_PER_S)
-        out['sec'] = sec
-        out['nsec'] = nsec
-        for i in range(len(self.value_offsets)):
-            out[f'v{i}'] = values[:, i]
-        return out.view(np.uint8).reshape(n, self.size)
+        stamp = np.empty((n, 2), dtype='<u4')
+        stamp[:, 0] = sec.astype('<i4').view('<u4')
+        stamp[:, 1] = nsec
+        so = self.stamp_offset
+        raw[:, so:so + 8] = stamp.view(np.uint8)
+        j = 0
+        for off, k in self.runs:
+            block = np.ascontiguousarray(np.asarray(values)[:, j:j + k], dtype='<f8')
+            raw[:, off:off + 8 * k] = block.view(np.uint8).reshape(n, 8 * k)
+            j += k
+        return raw
 
     def decode_many(self, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """(t_ns, values (n, k)) of (n, size) uint8 messages, or None if any message is not of

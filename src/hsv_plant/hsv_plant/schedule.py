@@ -7,9 +7,10 @@ uncertainty), started at the design condition (``design.altitude_m``, ``speed_mp
 ``flight_path_deg``; by default the scenario's initial condition) and flown with the pitch
 exactly on the reference, α = φ_r(t) − θ, where the reference starts at the nominal vehicle's
 own trim pitch there (:meth:`DesignSchedule.nominal_trim`). It is integrated by the compiled
-kernel :func:`hsv_plant.kernels.nominal_trajectory` (classical RK4, 0.01 s steps, on the plant's
-own state derivative). At each feature time the moment is trimmed (fin with ω̇ = 0 at that α, ω = 0, no M_gz)
-and the coefficients of eqs. (3)-(6) are computed there (docs/model.md, "Design schedule").
+kernel :func:`hsv_plant.kernels.nominal_trajectory` (classical RK4, 0.01 s steps, on the
+plant's own state derivative). At each feature time the moment is trimmed (fin with ω̇ = 0 at
+that α, ω = 0, no M_gz) and the coefficients of eqs. (3)-(6) are computed there
+(docs/model.md, "Design schedule").
 
 So the schedule is a design product that knows nothing of the true plant: a heavier plant trims
 at a higher pitch, its run's reference starts there (so the run starts in equilibrium), but its
