@@ -319,23 +319,34 @@ def graph_run(extra: list[str], duration: float = 150.0) -> tuple[float, float, 
 
 
 def graph_section(n: int) -> None:
+    """Per configuration: the step time against the CPU bound (all processes' CPU per step,
+    measured from their rusage, over the cores: no loop can step faster), and the delivery
+    model of that CPU (deliveries a step x CPU per delivery from the ping-pong)."""
     from bench_rtt import measure_rtt_us
     rtt = measure_rtt_us(2000, 'events', raw=True)
     per = (rtt['cpu_ping_us'] + rtt['cpu_echo_us']) / 2 if rtt['cpu_ping_us'] else None
     cores = len(os.sched_getaffinity(0))
     say('\n## 3. node graph (hsv-run, nominal 150 s, backstepping, 15 000 steps)')
     say(f'middleware: round trip median {rtt["median_us"]:.0f} µs; one delivery (send + receive) '
-        f'costs ≈ {per:.0f} µs of CPU; {cores} cores' if per else 'CPU per delivery: n/a')
+        f'costs ≈ {per:.0f} µs of CPU in a ping-pong; {cores} cores' if per else
+        'CPU per delivery: n/a')
     for name, extra in CONFIGS.items():
+        short = statistics.median([graph_run(extra, 1.0)[2] for _ in range(n)])
         runs = repeat(lambda e=extra: graph_run(e), n)
         step = [1e6 * loop / 15000 for _, loop, _ in runs]
+        cpu = [1e6 * (c - short) / 14900 for _, _, c in runs]      # µs of CPU a step
+        bound = [c / cores for c in cpu]
         d = deliveries(extra)
-        bound = d * per / cores if per else float('nan')
-        say(f'{name:<38} whole {stats([w for w, _, _ in runs])} s, loop '
-            f'{stats([lp for _, lp, _ in runs])} s (RTF {stats([150 / lp for _, lp, _ in runs])}),'
-            f' {stats(step)} µs/step; {d:.1f} deliveries/step → bound {bound:.0f} µs '
-            f'(RTF {1e4 / bound:.1f}); step/bound {stats([x / bound for x in step])}; '
+        say(f'{name}:')
+        say(f'  whole {stats([w for w, _, _ in runs])} s, loop {stats([lp for _, lp, _ in runs])}'
+            f' s (RTF {stats([150 / lp for _, lp, _ in runs])}), {stats(step)} µs/step; '
             f'start-up + report (whole − loop) {stats([w - lp for w, lp, _ in runs])} s')
+        say(f'  CPU of all processes {stats(cpu)} µs/step → bound {stats(bound)} µs/step '
+            f'(RTF {stats([1e4 / b for b in bound])}); step / bound '
+            f'{stats([s_ / b for s_, b in zip(step, bound)])}')
+        if per:
+            say(f'  delivery model: {d:.1f} deliveries/step x {per:.0f} µs = {d * per:.0f} µs of '
+                f'CPU a step ({stats([100 * d * per / c for c in cpu])} % of the measured)')
 
 
 def pacing_section(n: int) -> None:

@@ -18,6 +18,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import prange as numba_prange
+from numba.typed import List
 
 from hsv_bringup.metrics import DEG_PER_RAD, MetricsAcc, metrics_accumulate, metrics_init
 from hsv_controller import kernels as CK
@@ -29,11 +31,6 @@ from hsv_msgs_py.kernels import B0Table, b0_radps2, njit
 from hsv_plant import kernels as PK
 from hsv_plant.kernels import PlantParams, PlantState
 from hsv_reference.kernels import ReferenceParams, reference_sample
-
-try:
-    from numba import prange as numba_prange
-except ImportError:  # pragma: no cover
-    numba_prange = range
 
 LAW_BACKSTEPPING = 0
 LAW_ADRC = 1
@@ -240,12 +237,28 @@ def run_batch(lps, env_every, n_windows):
     return accs, status, done, env
 
 
-def batch_list(lps):
-    """The ``numba.typed.List`` of :class:`LoopParams` that :func:`run_batch` takes."""
-    from numba.typed import List
+@njit
+def _list_of(lp):
     out = List()
-    for lp in lps:
-        out.append(lp)
+    out.append(lp)
+    return out
+
+
+@njit
+def _push(lst, lp):
+    lst.append(lp)
+
+
+def batch_list(lps):
+    """The ``numba.typed.List`` of :class:`LoopParams` that :func:`run_batch` takes. Built by
+    two cached kernels: a typed list filled from Python compiles its methods in every process
+    (0.5 s here), these load from the cache (0.02 s for 200 runs)."""
+    lps = list(lps)
+    if not lps:
+        return List()
+    out = _list_of(lps[0])
+    for lp in lps[1:]:
+        _push(out, lp)
     return out
 
 

@@ -5,11 +5,15 @@
 * :func:`clopper_pearson`: the exact binomial two-sided interval of a rate (k failures in n
   runs): the Beta quantiles B(α/2; k, n−k+1) and B(1−α/2; k+1, n−k).
 * :func:`paired`: two laws on the same draws: d_i = a_i − b_i; the mean of d with its
-  Student-t interval, the median of d, the Wilcoxon signed-rank p-value, and the fraction of
-  draws each law wins (lower value by more than ``tie_rel`` of the smaller magnitude; else a
-  tie).
+  Student-t interval, the median of d, the Wilcoxon signed-rank p-value (zero differences
+  dropped, the normal approximation with the tie correction: a campaign has hundreds of draws),
+  and the fraction of draws each law wins (lower value by more than ``tie_rel`` of the smaller
+  magnitude; else a tie).
 * :func:`spearman`: the rank correlation of each drawn parameter with a metric (which
-  parameter drives the worst cases).
+  parameter drives the worst cases), with its t-distribution p-value.
+
+Only ``scipy.special`` is used (Beta and Student-t quantiles, the normal tail): importing
+``scipy.stats`` would cost a campaign 0.8 s.
 """
 from __future__ import annotations
 
@@ -33,13 +37,46 @@ def quantiles(values: np.ndarray, ps: Sequence[float] = (50.0, 95.0, 99.0)) -> d
 
 def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
     """Exact two-sided interval of a binomial rate (k of n)."""
-    from scipy.stats import beta
+    from scipy.special import betaincinv
     if n <= 0:
         return (math.nan, math.nan)
     a = 1.0 - confidence
-    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
-    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
+    lo = 0.0 if k == 0 else float(betaincinv(k, n - k + 1, a / 2))
+    hi = 1.0 if k == n else float(betaincinv(k + 1, n - k, 1 - a / 2))
     return (lo, hi)
+
+
+def ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n, ties given their average rank."""
+    order = np.argsort(x, kind='mergesort')
+    xs = x[order]
+    first = np.r_[True, xs[1:] != xs[:-1]]
+    group = np.cumsum(first) - 1
+    starts = np.flatnonzero(first)
+    counts = np.diff(np.r_[starts, len(x)])
+    avg = starts + (counts + 1) / 2.0
+    out = np.empty(len(x))
+    out[order] = avg[group]
+    return out
+
+
+def wilcoxon_p(d: np.ndarray) -> float:
+    """Two-sided signed-rank p-value of the differences ``d`` (zeros dropped; normal
+    approximation with the tie correction)."""
+    from scipy.special import ndtr
+    d = d[d != 0]
+    n = len(d)
+    if n == 0:
+        return math.nan
+    r = ranks(np.abs(d))
+    w = float(np.sum(r[d > 0]))
+    mean = n * (n + 1) / 4.0
+    _, counts = np.unique(np.abs(d), return_counts=True)
+    var = n * (n + 1) * (2 * n + 1) / 24.0 - float(np.sum(counts ** 3 - counts)) / 48.0
+    if var <= 0:
+        return math.nan
+    z = (w - mean) / math.sqrt(var)
+    return float(2.0 * ndtr(-abs(z)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,7 +93,7 @@ class Paired:
 
 def paired(a: np.ndarray, b: np.ndarray, tie_rel: float,
            confidence: float = CONFIDENCE) -> Paired:
-    from scipy import stats
+    from scipy.special import stdtrit
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     ok = np.isfinite(a) & np.isfinite(b)
     a, b = a[ok], b[ok]
@@ -67,26 +104,27 @@ def paired(a: np.ndarray, b: np.ndarray, tie_rel: float,
     d = a - b
     mean = float(d.mean())
     if n > 1:
-        half = float(stats.t.ppf(0.5 + confidence / 2, n - 1) * d.std(ddof=1) / math.sqrt(n))
+        half = float(stdtrit(n - 1, 0.5 + confidence / 2) * d.std(ddof=1) / math.sqrt(n))
     else:
         half = math.inf
     band = tie_rel * np.minimum(np.abs(a), np.abs(b))
     a_wins = float(np.mean(d < -band))
     b_wins = float(np.mean(d > band))
-    try:
-        p = float(stats.wilcoxon(d).pvalue) if np.any(d != 0) else math.nan
-    except ValueError:
-        p = math.nan
+    p = wilcoxon_p(d)
     return Paired(n, mean, (mean - half, mean + half), float(np.median(d)), p, a_wins, b_wins,
                   1.0 - a_wins - b_wins)
 
 
 def spearman(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """(rho, p-value) over the pairs where both are finite; NaN when x or y is constant."""
-    from scipy import stats
+    from scipy.special import stdtr
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     ok = np.isfinite(x) & np.isfinite(y)
-    if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
+    n = int(ok.sum())
+    if n < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
         return (math.nan, math.nan)
-    r = stats.spearmanr(x[ok], y[ok])
-    return (float(r.statistic), float(r.pvalue))
+    rho = float(np.corrcoef(ranks(x[ok]), ranks(y[ok]))[0, 1])
+    if abs(rho) >= 1.0:
+        return (rho, 0.0)
+    t = rho * math.sqrt((n - 2) / (1.0 - rho * rho))
+    return (rho, float(2.0 * stdtr(n - 2, -abs(t))))

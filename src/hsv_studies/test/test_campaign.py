@@ -211,3 +211,27 @@ def test_worst_case_search_beats_the_campaign_and_its_rerun_agrees(tmp_path):
     rerun = yaml.safe_load((out / 'worst-case' / 'adrc' / 'metrics.json').read_text())
     assert rerun['metrics']['max_err_deg'] == w['peak_err_deg']
     assert '## Worst case found by differential evolution' in (out / 'summary.md').read_text()
+
+
+def test_statistics_equal_scipy_stats():
+    """The scipy.special-only statistics against scipy.stats (the slow import, test only)."""
+    from scipy import stats as S
+    rng = np.random.default_rng(3)
+    a = rng.normal(1.0, 0.2, 400)
+    b = a + rng.normal(0.05, 0.1, 400)
+    b[:7] = a[:7]                                  # some zero differences
+    p = stats.paired(a, b, tie_rel=0.0)
+    ref = S.wilcoxon(a - b, method='approx', correction=False, zero_method='wilcox')
+    assert p.wilcoxon_p == pytest.approx(ref.pvalue, rel=1e-9)
+    d = (a - b)
+    half = S.t.ppf(0.975, 399) * d.std(ddof=1) / np.sqrt(400)
+    assert p.ci[1] - p.mean_diff == pytest.approx(half, rel=1e-12)
+    x = np.round(rng.normal(size=300), 1)          # ties
+    y = x ** 3 + rng.normal(size=300)
+    rho, pv = stats.spearman(x, y)
+    r = S.spearmanr(x, y)
+    assert rho == pytest.approx(r.statistic, rel=1e-12) and pv == pytest.approx(r.pvalue, rel=1e-6)
+    for k, n in ((0, 50), (3, 50), (50, 50), (17, 1000)):
+        lo, hi = stats.clopper_pearson(k, n)
+        assert lo == pytest.approx(0.0 if k == 0 else S.beta.ppf(0.025, k, n - k + 1), rel=1e-10)
+        assert hi == pytest.approx(1.0 if k == n else S.beta.ppf(0.975, k + 1, n - k), rel=1e-10)

@@ -154,8 +154,9 @@ def test_values_within_the_tie_threshold_are_all_best(compared):
         assert sorted(result['best']['energy_deg2_s']) == sorted(energies)
 
 
-def test_a_run_without_a_topic_says_what_it_cannot_show(tmp_path):
-    """A bag recorded without the estimate: no metrics, a one-line error naming the topic."""
+def test_a_run_without_a_topic_says_what_it_cannot_show(tmp_path, capsys):
+    """A bag recorded without the estimate: compare still draws what the bag holds and says,
+    naming the topic, that it cannot compute the metrics (instead of failing)."""
     s = load_scenario('nominal', [f'duration_s={SHORT_S}'])
     simulate(s, 'adrc', tmp_path / 'full' / 'bag')
     run = load_run(tmp_path / 'full' / 'bag')
@@ -169,7 +170,11 @@ def test_a_run_without_a_topic_says_what_it_cannot_show(tmp_path):
                      if t == t_ns and name != '/hsv/eso/estimate']
             items = [(('/clock' if n == 'clock' else n), raw) for n, raw in items]
             w.write_sample(t_ns, items)
-    assert main([str(tmp_path / 'part'), '--out', str(tmp_path / 'o')]) == EXIT_ERROR
+    assert main([str(tmp_path / 'part'), '--out', str(tmp_path / 'o')]) == 0
+    err = capsys.readouterr().err
+    assert 'warning: no metrics for ' in err and 'hsv/eso/estimate' in err
+    assert 'No run holds the topics the metrics need' in (tmp_path / 'o' / 'metrics.md').read_text()
+    assert (tmp_path / 'o' / 'tracking.png').read_bytes()[:4] == b'\x89PNG'
 
 
 def _broken(kind, bags, tmp_path):
