@@ -130,9 +130,21 @@ def writer_section(n: int) -> None:
         f'{stats([total / x / 1e6 for x, _ in u])} M messages/s   {u[0][1] / 1e6:.2f} MB')
     say(f'  mcap library Writer, zstd  {stats(lib)} s   {stats([total / x / 1e6 for x in lib])} '
         f'M messages/s (add_message per message)')
-    say(f'  compression: {u[0][1] / z[0][1]:.1f}x smaller; costs '
-        f'{statistics.median([x for x, _ in z]) - statistics.median([x for x, _ in u]):.3f} s '
-        'a 150 s run (median difference)')
+    def runner(compression: str) -> float:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            r = run_trace(load_scenario('disturbed'), 'backstepping')
+            with RunBagWriter(Path(tmp) / 'bag', custom_data(r), compression=compression) as w:
+                w.write_run(r.t_ns, bag_messages(r))
+            return time.perf_counter() - t0
+    rz, ru = [], []
+    for _ in range(max(n, 3)):
+        rz.append(runner('zstd'))
+        ru.append(runner(''))
+    cost = statistics.median(rz) / statistics.median(ru) - 1
+    say(f'  compression: {u[0][1] / z[0][1]:.1f}x smaller; offline runner with its bag '
+        f'{stats(rz)} s zstd against {stats(ru)} s uncompressed: zstd costs {100 * cost:.1f} % '
+        'of the offline throughput (medians; the default is zstd while this is < 10 %)')
 
 
 def command_section(n: int) -> None:
