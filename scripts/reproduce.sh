@@ -4,4 +4,4 @@
 # docs/results.md and docs/figures/. Usage: scripts/reproduce.sh [--out-dir docs] [--duration S]
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 cd "$HSV_REPO"
-exec "$HSV_VENV_PYTHON" -m hsv_studies.reproduce "$@"
+exec "$HSV_VENV_PYTHON" -m hsv_studies.reproduce --readme README.md "$@"

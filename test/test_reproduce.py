@@ -41,18 +41,9 @@ def test_reproduce_writes_report_and_figures(tmp_path):
 
 
 def test_readme_results_are_the_committed_reports_numbers():
-    """The README's results tables are copied from docs/results.json (made by reproduce.sh)."""
+    """The README's result blocks are made from docs/results.json (reproduce.sh --readme)."""
+    from hsv_studies.reproduce import readme_blocks
     data = json.loads((REPO / 'docs' / 'results.json').read_text())
     readme = (REPO / 'README.md').read_text()
-    for name in ('nominal', 'disturbed', 'paper_literal'):
-        for c in ('backstepping', 'adrc'):
-            m = data['sets'][name][c]
-            row = (f"| {c} | {m['rms_err_deg']:.4g} | {m['max_err_deg']:.4g} | "
-                   f"{m['iae_deg_s']:.4g} | {m['energy_deg2_s']:.4g} | {m['fhat_err_rms']:.4g} |")
-            assert row in readme, row
-    for c in ('backstepping', 'adrc'):
-        d = data['campaign']['controllers'][c]
-        q = d['metrics']['max_err_deg']
-        row = (f"| {c} | {q['p50']:.4g} | {q['p95']:.4g} | {q['max']:.4g} | "
-               f"{d['failures']['count']} of {d['runs']} |")
-        assert row in readme, row
+    for name, body in readme_blocks(data).items():
+        assert f'<!-- {name}:start -->\n{body}\n<!-- {name}:end -->' in readme, name

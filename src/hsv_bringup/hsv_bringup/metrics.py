@@ -41,10 +41,10 @@ from hsv_plant.vehicle import BOX_NAMES, FIT_BOX
 DEG_PER_RAD = 180.0 / math.pi
 SAT_REL_TOL = 1e-9  # |δ| within this relative distance of the limit counts as saturated
 # A run "fails" when the loop broke down (the plant left its model: NaN, V <= 0, altitude out
-# of the atmosphere) or the tracking error exceeded this bound at any sample. 5° is about 50x
-# the worst peak error of either law in the paper's two sets and 2.5x the error a loop without
-# the ESO makes under the scaled disturbance (docs/model.md): beyond it, the loop has lost the
-# reference, not merely tracked it poorly.
+# of the atmosphere) or the tracking error exceeded this bound at any sample. 5° is more than 20
+# times the worst peak error of either law in the paper's three sets (0.24°, docs/results.md)
+# and 9 times the worst of the 1000-draw paper campaign (0.55°): beyond it, the loop has lost
+# the reference, not merely tracked it poorly.
 FAILURE_ERROR_DEG = 5.0
 # Two runs' values of a metric within this relative distance are a tie: no run "wins" on it
 # (control energies of 64.0 and 64.3 deg² s differ by 0.5 %: a tie). Paired campaigns give

@@ -41,7 +41,7 @@ from hsv_msgs_py.config import ConfigError, from_mapping
 ROUNDING_TOL = 1e-12
 # Gains just either side of a feature point (±1e-9 s) differ by slope · 2e-9 < 1e-6.
 CONTINUITY_TOL = 1e-6
-B0 = 2.8166          # a4 at the winged-cone design point [1/s²] (hsv-model.md)
+B0 = 2.8166          # a4 at the winged-cone design point [1/s²] (docs/model.md, "Check values")
 
 TABLE1 = {  # the paper's Table 1, typed in again here so the shipped file is checked against it
     0.0: (71.35, 103.16), 35.0: (96.30, 19.25), 45.0: (60.58, 9.03), 55.0: (73.46, 10.21),

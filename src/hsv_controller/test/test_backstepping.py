@@ -26,7 +26,7 @@ from hsv_msgs_py.config import ConfigError, from_mapping
 
 # Arithmetic of a few float operations: only rounding separates code from hand computation.
 ROUNDING_TOL = 1e-12
-B0 = 2.8166          # a4 at the winged-cone design point [1/s²] (hsv-model.md)
+B0 = 2.8166          # a4 at the winged-cone design point [1/s²] (docs/model.md, "Check values")
 T_S = 0.01           # the paper's 100 Hz sample
 # Closed forms (escape time, γ̂ at a sample instant) against the per-sample recursion: the
 # exact update reproduces them up to the rounding accumulated over a few hundred samples.

@@ -61,7 +61,7 @@ SHIPPED_ITAE_LIMIT_S2 = 1.0
 
 @pytest.fixture(scope='module')
 def design_model():
-    """Winged cone at h = 33 528 m, V = 4590 m/s, level trim (hsv-model.md check point)."""
+    """Winged cone at h = 33 528 m, V = 4590 m/s, level trim (docs/model.md, "Check values")."""
     tp = trim(33528.0, 4590.0, 0.0)
     return PitchModel.from_coefficients(linear_coefficients(33528.0, 4590.0, 0.0, tp.alpha_rad))
 

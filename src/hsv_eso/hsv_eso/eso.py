@@ -51,7 +51,7 @@ What to expect (continuous (15), from the error equations (16)): f̂ = ωo³/(s 
 estimation error is f − f̂ = [1 − ωo³/(s + ωo)³] f = s(s² + 3ωo s + 3ωo²)/(s + ωo)³ · f, about
 3w/ωo of a slow sinusoid (a lag of ~3/ωo s), zero for a constant f. At ωo = 5 rad/s the 0.5 rad/s
 disturbance of the paper is estimated with an error of 30 % of its amplitude. The discrete
-forms tend to this at rate O(ωo T) (test/test_eso.py checks the exact discrete value).
+forms tend to this at rate O(ωo T) (src/hsv_eso/test/test_eso.py checks the exact discrete value).
 """
 from __future__ import annotations
 

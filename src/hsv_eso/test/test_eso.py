@@ -34,7 +34,7 @@ from hsv_msgs_py.kernels import b0_radps2
 
 FORMS = ('zoh_current', 'euler')
 SAMPLE_TIME_S = 0.01          # the paper's 100 Hz
-B0 = 2.8166                   # a4 at the design point [1/s²] (hsv-model.md)
+B0 = 2.8166                   # a4 at the design point [1/s²] (docs/model.md, "Check values")
 D_SCALED = 0.16               # the scaled disturbance, ≈ 1.5e6 N m / J_z [rad/s²]
 FIN_LIMIT_RAD = math.radians(30.0)
 

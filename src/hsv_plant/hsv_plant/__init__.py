@@ -4,7 +4,7 @@ simulator (ROS-free math; the ROS plant node only wraps :class:`simulator.PlantS
 Where each equation of the paper lives:
 
 * ``vehicle.py``    constants and the aerodynamic fits C_L, C_D, C_M of eq. (2) (winged-cone
-  curve fits, hsv-model.md), their analytic partials, the fit-validity box.
+  curve fits, docs/model.md), their analytic partials, the fit-validity box.
 * ``atmosphere.py`` ρ(h) and a(h), US Standard Atmosphere 1976 (q̄ = ½ ρ V² of eq. 2).
 * ``dynamics.py``   the equations of motion eq. (1) (flat Earth; spherical option), the fin
   limit σ(δ)δ of eq. (9), the disturbance moment M_gz, actuator lag; :class:`PlantConfig`.

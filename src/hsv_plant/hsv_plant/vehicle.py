@@ -26,7 +26,7 @@ __all__ = ['WingedCone', 'aero_coefficients', 'aero_partials', 'validity_violati
 SLUG_KG = 14.5939029        # kg per slug
 FT_M = 0.3048               # m per ft
 
-# Box in which the curve fits are trusted (docs/model.md: "keep scenarios inside").
+# Box in which the curve fits are trusted (docs/model.md, "Fit-validity box").
 FIT_ALPHA_RANGE_RAD = (math.radians(-3.0), math.radians(8.0))
 FIT_MACH_RANGE = (12.0, 17.0)
 FIT_ALTITUDE_RANGE_M = (28_000.0, 42_000.0)

@@ -323,6 +323,57 @@ def build_report(sets: dict[str, Any], corners: list[dict], variants: list[dict]
     return '\n'.join(lines)
 
 
+# -- the README's copies ----------------------------------------------------------------------
+README_SET_TITLES = {'nominal': 'nominal', 'disturbed': 'disturbed (scaled 1.5e6 N m, m×1.2, '
+                     'J×0.8, T_r 1 s)', 'paper_literal': 'disturbed, paper-literal 2e3 N m'}
+
+
+def readme_blocks(data: dict[str, Any]) -> dict[str, str]:
+    """The README's generated blocks (between ``<!-- NAME:start -->`` and ``:end``) from
+    docs/results.json: the campaign table, the sets table, the headline sentences."""
+    camp = data['campaign']
+    rows = ['| controller | peak error P50 [deg] | P95 | max | failed | RMS error P50 [deg] | '
+            'P95 |', '|---|---|---|---|---|---|---|']
+    for c in CONTROLLERS:
+        d = camp['controllers'][c]
+        q, r = d['metrics']['max_err_deg'], d['metrics']['rms_err_deg']
+        rows.append(f"| {c} | {q['p50']:.4g} | {q['p95']:.4g} | {q['max']:.4g} | "
+                    f"{d['failures']['count']} of {d['runs']} | {r['p50']:.4g} | {r['p95']:.4g} |")
+    sets = ['| set (node graph, 150 s) | controller | RMS e [deg] | max abs e [deg] | IAE [deg s] '
+            '| ∫δ² [deg² s] | RMS(f̂−f) [rad/s²] |', '|---|---|---|---|---|---|---|']
+    for name, title in README_SET_TITLES.items():
+        for c in CONTROLLERS:
+            m = data['sets'][name][c]
+            sets.append(f"| {title} | {c} | {m['rms_err_deg']:.4g} | {m['max_err_deg']:.4g} | "
+                        f"{m['iae_deg_s']:.4g} | {m['energy_deg2_s']:.4g} | "
+                        f"{m['fhat_err_rms']:.4g} |")
+    p = camp['paired']['backstepping - adrc']
+    wc = camp.get('worst_case') or {}
+    worst = '; '.join(f"{c} {w['peak_err_deg']:.3g}° (campaign worst "
+                      f"{w['campaign_peak_err_deg']:.3g}°)" for c, w in wc.items())
+    head = (f"On the same draws backstepping has the lower peak error in "
+            f"{100 * p['max_err_deg']['backstepping_wins']:.1f} % and the lower RMS error in "
+            f"{100 * p['rms_err_deg']['backstepping_wins']:.1f} % of the {camp['runs']} draws "
+            f"(mean peak-error difference {p['max_err_deg']['mean_diff']:.3g}° "
+            f"[{p['max_err_deg']['ci95'][0]:.3g}, {p['max_err_deg']['ci95'][1]:.3g}]); "
+            f"the worst case a differential-evolution search found in the same box: "
+            f"{worst or 'not searched'}. In the nominal set ADRC has the lower RMS error and "
+            'backstepping the lower peak error; under disturbance and uncertainty backstepping '
+            'is better in RMS, peak and IAE. The adaptive estimates hardly move on this vehicle '
+            '(docs/results.md, "What the adaptation did"), so the backstepping law acts as a '
+            'fixed-gain law.')
+    return {'campaign-table': '\n'.join(rows), 'sets-table': '\n'.join(sets), 'headline': head}
+
+
+def replace_blocks(text: str, blocks: dict[str, str]) -> str:
+    """``text`` with each ``<!-- NAME:start -->`` .. ``<!-- NAME:end -->`` block replaced."""
+    for name, body in blocks.items():
+        start, end = f'<!-- {name}:start -->', f'<!-- {name}:end -->'
+        i, j = text.index(start) + len(start), text.index(end)
+        text = text[:i] + '\n' + body + '\n' + text[j:]
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='reproduce', description=__doc__.split('\n\n')[0])
     ap.add_argument('--out-dir', default='docs', help='where results.md and figures/ go')
@@ -331,6 +382,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--campaign-runs', type=int, default=1000, help='paired draws (1000)')
     ap.add_argument('--generations', type=int, default=25,
                     help='generations of the worst-case search (25)')
+    ap.add_argument('--readme', default=None, metavar='PATH',
+                    help="also refresh the README's result blocks (reproduce.sh: README.md)")
     return ap
 
 
@@ -358,6 +411,11 @@ def main(argv: list[str] | None = None) -> int:
                                                'timing') if k in campaign}},
         indent=2, allow_nan=True) + '\n')
     _say(f'wrote {out_dir / "results.md"}')
+    if args.readme:
+        readme = Path(args.readme)
+        data = json.loads((out_dir / 'results.json').read_text())
+        readme.write_text(replace_blocks(readme.read_text(), readme_blocks(data)))
+        _say(f'refreshed the result blocks of {readme}')
     return 0
 
 

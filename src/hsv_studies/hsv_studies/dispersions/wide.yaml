@@ -1,7 +1,7 @@
 # A wider study: the paper's mass/inertia/phase set, plus the disturbance amplitude, the entry
 # condition (altitude, speed; the controller's design stays at the scenario's nominal start),
 # the observer bandwidth and measurement noise with its own seed per run. Bounds keep the
-# nominal trajectory inside the winged-cone fit box (docs/model.md, "keep scenarios inside").
+# nominal trajectory inside the winged-cone fit box (docs/model.md, "Fit-validity box").
 name: wide
 description: paper set + amplitude U[0.5e6, 2.5e6) N m, h ~ N(33528, 300^2) m, V ~ N(4590, 50^2) m/s, omega_o U[3, 8) rad/s, pitch noise 0.01 deg with a seed per run
 parameters:
