@@ -226,15 +226,6 @@ def _prepare_test_process_environment(domain_id: int) -> None:
         os.environ[name] = wanted[name]  # passed to rclpy.init, not taken from the environment
 
 
-def _prepare_test_process_environment(domain_id: int) -> None:
-    """Give this (test) process the ROS environment, before its first participant exists."""
-    wanted = rosenv.ros_environment(domain_id)
-    for name in rosenv.REMOVED_VARIABLES:
-        os.environ.pop(name, None)
-    for name in (*rosenv.FIXED_VARIABLES, *rosenv.PROFILE_VARIABLES):  # the domain id is
-        os.environ[name] = wanted[name]  # passed to rclpy.init, not taken from the environment
-
-
 class Launcher(Supervisor):
     """The processes of one test, on one ROS domain, and the probe that watches them."""
 

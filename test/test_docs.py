@@ -4,8 +4,9 @@ import re
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+SUFFIXES = ('.py', '.yaml', '.sh', '.xml', '.json', '.md')
 SOURCES = [p for d in ('src', 'scripts', 'test') for p in (REPO / d).rglob('*')
-           if p.suffix in ('.py', '.yaml', '.sh', '.xml', '.json', '.md') and '.venv' not in p.parts]
+           if p.suffix in SUFFIXES and '.venv' not in p.parts]
 
 
 def test_readme_topic_table_is_the_contract():

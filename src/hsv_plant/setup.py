@@ -12,7 +12,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=[
-        'setuptools', 'numpy', 'numba', 'scipy', 'hsv_msgs_py', 'hsv_reference', 'ambiance',
+        'setuptools', 'numpy', 'numba', 'hsv_msgs_py', 'hsv_reference', 'ambiance',
     ],
     extras_require={'test': ['pytest']},
     zip_safe=False,

@@ -13,8 +13,6 @@ import dataclasses
 import functools
 import math
 from collections.abc import Iterable, Mapping
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import yaml
@@ -30,6 +28,8 @@ from hsv_msgs_py.config import (
     from_mapping,
     param,
     parse_override,
+    read_named_yaml,
+    shipped_names,
     to_mapping,
     validate,
 )
@@ -77,28 +77,12 @@ class Scenario:
 
 
 def scenario_names() -> list[str]:
-    return sorted(p.name[:-5] for p in resources.files('hsv_bringup').joinpath(
-        'scenarios').iterdir() if p.name.endswith('.yaml'))
+    return shipped_names('hsv_bringup', 'scenarios')
 
 
 def _read_yaml(name_or_path: str) -> tuple[dict[str, Any], str]:
-    path = Path(name_or_path)
-    if name_or_path.endswith(('.yaml', '.yml')) or path.exists():
-        if not path.is_file():
-            raise ConfigError(f'scenario file {name_or_path} does not exist')
-        text, where = path.read_text(), str(path)
-    else:
-        res = resources.files('hsv_bringup').joinpath('scenarios', f'{name_or_path}.yaml')
-        if not res.is_file():
-            raise ConfigError(f'unknown scenario {name_or_path!r}: allowed '
-                              + ', '.join(scenario_names()) + ' or a path to a .yaml file')
-        text, where = res.read_text(), name_or_path
-    try:
-        data = yaml.safe_load(text) or {}
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        line = f' line {mark.line + 1}' if mark is not None else ''
-        raise ConfigError(f'scenario {where}:{line} is not valid YAML') from None
+    data, where = read_named_yaml(name_or_path, 'hsv_bringup', 'scenarios', 'scenario')
+    data = data or {}
     if not isinstance(data, dict):
         raise ConfigError(f'scenario {where} must be a mapping of sections')
     return data, where

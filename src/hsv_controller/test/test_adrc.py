@@ -221,7 +221,9 @@ def test_core_runs_adrc_and_reports_its_internals(form, feedback):
 
 
 def test_controller_config_reads_only_the_chosen_law():
-    assert ControllerNodeConfig().keys_in_use() == ('sample_rate_hz', 'law', 'backstepping')
-    assert ControllerNodeConfig(law='adrc').keys_in_use() == ('sample_rate_hz', 'law', 'adrc')
+    assert ControllerNodeConfig().keys_in_use() == ('sample_rate_hz', 'law', 'backstepping',
+                                                    'unrecorded_topics')
+    assert ControllerNodeConfig(law='adrc').keys_in_use() == ('sample_rate_hz', 'law', 'adrc',
+                                                              'unrecorded_topics')
     with pytest.raises(ConfigError, match='law'):
         ControllerNodeConfig(law='pid')

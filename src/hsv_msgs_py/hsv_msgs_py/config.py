@@ -24,7 +24,7 @@ from typing import Any
 
 __all__ = ['ConfigError', 'param', 'validate', 'from_mapping', 'to_mapping', 'flatten',
            'from_flat', 'FieldSpec', 'parse_override', 'strictly_increasing', 'flatten_mapping',
-           'field_spec', 'check_value']
+           'field_spec', 'check_value', 'read_named_yaml', 'shipped_names']
 
 
 class ConfigError(ValueError):
@@ -289,6 +289,41 @@ def _deep_update(target: dict[str, Any], update: Mapping[str, Any]) -> None:
             _deep_update(target[k], v)
         else:
             target[k] = v
+
+
+def shipped_names(package: str, folder: str) -> list[str]:
+    """The ``*.yaml`` files shipped in ``package/folder``, without the suffix."""
+    from importlib import resources
+    return sorted(p.name[:-5] for p in resources.files(package).joinpath(folder).iterdir()
+                  if p.name.endswith('.yaml'))
+
+
+def read_named_yaml(name_or_path: str, package: str, folder: str, what: str) -> tuple[Any, str]:
+    """(parsed YAML, where) of a shipped file by name (``package/folder/NAME.yaml``) or of a
+    path; :class:`ConfigError` (one line) for a missing file, an unknown name or bad YAML."""
+    import os
+    from importlib import resources
+
+    import yaml
+
+    if name_or_path.endswith(('.yaml', '.yml')) or os.path.exists(name_or_path):
+        if not os.path.isfile(name_or_path):
+            raise ConfigError(f'{what} file {name_or_path} does not exist')
+        with open(name_or_path, encoding='utf-8') as f:
+            text, where = f.read(), name_or_path
+    else:
+        res = resources.files(package).joinpath(folder, f'{name_or_path}.yaml')
+        if not res.is_file():
+            raise ConfigError(f'unknown {what} {name_or_path!r}: allowed '
+                              + ', '.join(shipped_names(package, folder))
+                              + ' or a path to a .yaml file')
+        text, where = res.read_text(), name_or_path
+    try:
+        return yaml.safe_load(text), where
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        line = f' line {mark.line + 1}' if mark is not None else ''
+        raise ConfigError(f'{what} {where}:{line} is not valid YAML') from None
 
 
 def parse_override(text: str) -> tuple[str, Any]:

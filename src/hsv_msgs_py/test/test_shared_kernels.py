@@ -17,6 +17,8 @@ import pytest
 from hsv_msgs_py import kernels as K
 from hsv_msgs_py.b0 import NOMINAL_A4_PER_PA, B0Config, compile_b0
 from hsv_msgs_py.config import ConfigError, flatten, from_flat
+from hsv_msgs_py.kernel_testing import kernels_of as _kernels
+from hsv_msgs_py.kernel_testing import result_difference
 from hsv_msgs_py.kernels import B0_LIVE, B0_SCHEDULE, B0Table, as_float_array
 
 # No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
@@ -31,44 +33,6 @@ A4_PER_PA_REL_TOL = 1e-12
 
 
 # -- compiled vs plain Python ----------------------------------------------------------------
-
-def _leaf_difference(a, b) -> float:
-    """|a − b| / max(1, |a|, |b|) for numbers (relative above 1, absolute below); NaN equals NaN
-    and equal infinities agree; anything else that differs is inf."""
-    a_bool, b_bool = isinstance(a, (bool, np.bool_)), isinstance(b, (bool, np.bool_))
-    if a_bool or b_bool:
-        return 0.0 if a_bool and b_bool and bool(a) == bool(b) else math.inf
-    a, b = float(a), float(b)
-    if a == b or (math.isnan(a) and math.isnan(b)):
-        return 0.0
-    if not (math.isfinite(a) and math.isfinite(b)):
-        return math.inf
-    return abs(a - b) / max(1.0, abs(a), abs(b))
-
-
-def result_difference(compiled, plain) -> float:
-    """Largest leaf difference of two kernel results (tuples and NamedTuples field by field,
-    arrays element by element); inf on a different structure or NamedTuple class."""
-    if isinstance(compiled, tuple) or isinstance(plain, tuple):
-        if type(compiled) is not type(plain) and (hasattr(compiled, '_fields')
-                                                 or hasattr(plain, '_fields')):
-            return math.inf
-        if not (isinstance(compiled, tuple) and isinstance(plain, tuple)) \
-                or len(compiled) != len(plain):
-            return math.inf
-        return max((result_difference(a, b) for a, b in zip(compiled, plain)), default=0.0)
-    if isinstance(compiled, np.ndarray) or isinstance(plain, np.ndarray):
-        a, b = np.asarray(compiled), np.asarray(plain)
-        if a.shape != b.shape:
-            return math.inf
-        return max((_leaf_difference(x, y) for x, y in zip(a.ravel(), b.ravel())), default=0.0)
-    return _leaf_difference(compiled, plain)
-
-
-def _kernels(module) -> set[str]:
-    """Names of the compiled kernels defined in ``module`` (not the ones it imports)."""
-    return {name for name, obj in vars(module).items()
-            if hasattr(obj, 'py_func') and obj.py_func.__module__ == module.__name__}
 
 
 def _schedule(times, values) -> B0Table:

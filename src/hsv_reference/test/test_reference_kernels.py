@@ -14,6 +14,8 @@ import math
 import numpy as np
 import pytest
 
+from hsv_msgs_py.kernel_testing import kernels_of as _kernels
+from hsv_msgs_py.kernel_testing import result_difference
 from hsv_reference import kernels as K
 from hsv_reference.profiles import csv_profile, reentry_profile, waypoint_profile
 
@@ -26,45 +28,6 @@ NAN, INF = math.nan, math.inf
 
 
 # -- compiled vs plain Python ----------------------------------------------------------------
-
-def _leaf_difference(a, b) -> float:
-    """|a − b| / max(1, |a|, |b|) for numbers (relative above 1, absolute below); NaN equals NaN
-    and equal infinities agree; anything else that differs is inf."""
-    a_bool, b_bool = isinstance(a, (bool, np.bool_)), isinstance(b, (bool, np.bool_))
-    if a_bool or b_bool:
-        return 0.0 if a_bool and b_bool and bool(a) == bool(b) else math.inf
-    a, b = float(a), float(b)
-    if a == b or (math.isnan(a) and math.isnan(b)):
-        return 0.0
-    if not (math.isfinite(a) and math.isfinite(b)):
-        return math.inf
-    return abs(a - b) / max(1.0, abs(a), abs(b))
-
-
-def result_difference(compiled, plain) -> float:
-    """Largest leaf difference of two kernel results (tuples and NamedTuples field by field,
-    arrays element by element); inf on a different structure or NamedTuple class."""
-    if isinstance(compiled, tuple) or isinstance(plain, tuple):
-        if type(compiled) is not type(plain) and (hasattr(compiled, '_fields')
-                                                 or hasattr(plain, '_fields')):
-            return math.inf
-        if not (isinstance(compiled, tuple) and isinstance(plain, tuple)) \
-                or len(compiled) != len(plain):
-            return math.inf
-        return max((result_difference(a, b) for a, b in zip(compiled, plain)), default=0.0)
-    if isinstance(compiled, np.ndarray) or isinstance(plain, np.ndarray):
-        a, b = np.asarray(compiled), np.asarray(plain)
-        if a.shape != b.shape:
-            return math.inf
-        return max((_leaf_difference(x, y) for x, y in zip(a.ravel(), b.ravel())), default=0.0)
-    return _leaf_difference(compiled, plain)
-
-
-def _kernels(module) -> set[str]:
-    """Names of the compiled kernels defined in ``module`` (not the ones it imports)."""
-    return {name for name, obj in vars(module).items()
-            if hasattr(obj, 'py_func') and obj.py_func.__module__ == module.__name__}
-
 
 
 # -- inputs ------------------------------------------------------------------------------------
@@ -165,26 +128,3 @@ def test_cosine_blend_ends():
     assert K.cosine_blend(10.0, 10.0) == K.cosine_blend(INF, 10.0) == (1.0, 0.0, 0.0)
 
 
-def test_result_difference_sees_every_kind_of_difference():
-    """The comparison helper itself: one ulp, NaN vs a number, inf vs a number, a bool, an
-    array element, a length and a NamedTuple class all count; NaN vs NaN does not."""
-    from typing import NamedTuple
-
-    class A(NamedTuple):
-        x: float
-        y: float
-
-    class B(NamedTuple):
-        x: float
-        y: float
-
-    one = 1.0
-    assert result_difference((one, 2.0), (one, 2.0)) == 0.0
-    assert result_difference(A(math.nan, 1.0), A(math.nan, 1.0)) == 0.0
-    assert result_difference(A(math.inf, 1.0), A(math.inf, 1.0)) == 0.0
-    assert 0.0 < result_difference(A(one, 0.0), A(math.nextafter(one, 2.0), 0.0)) < 1e-15
-    assert result_difference(1e-300, 0.0) > 0.0
-    for a, b in ((A(math.nan, 1.0), A(0.0, 1.0)), (math.inf, 1e308), (-math.inf, math.inf),
-                 (True, False), (True, 1.0), (A(1.0, 2.0), B(1.0, 2.0)), ((1.0,), (1.0, 2.0)),
-                 (np.array([1.0, 2.0]), np.array([1.0, 3.0])), (np.zeros(2), np.zeros(3))):
-        assert result_difference(a, b) > 0.0, (a, b)

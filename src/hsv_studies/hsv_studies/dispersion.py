@@ -29,14 +29,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from hsv_msgs_py.config import ConfigError, check_value, field_spec
+from hsv_msgs_py.config import ConfigError, check_value, field_spec, read_named_yaml, shipped_names
 
 KINDS = ('uniform', 'normal', 'integer', 'choice', 'fixed')
 # Keys a campaign cannot draw: every run covers the same time on the same sample grid (the
@@ -125,26 +122,11 @@ def _spec_mapping(d: Distribution) -> dict[str, Any]:
 
 
 def dispersion_names() -> list[str]:
-    return sorted(p.name[:-5] for p in resources.files('hsv_studies').joinpath(
-        'dispersions').iterdir() if p.name.endswith('.yaml'))
+    return shipped_names('hsv_studies', 'dispersions')
 
 
 def _read(name_or_path: str) -> tuple[Any, str]:
-    path = Path(name_or_path)
-    if name_or_path.endswith(('.yaml', '.yml')) or path.exists():
-        if not path.is_file():
-            raise ConfigError(f'dispersion file {name_or_path} does not exist')
-        text, where = path.read_text(), str(path)
-    else:
-        res = resources.files('hsv_studies').joinpath('dispersions', f'{name_or_path}.yaml')
-        if not res.is_file():
-            raise ConfigError(f'unknown dispersion {name_or_path!r}: allowed '
-                              + ', '.join(dispersion_names()) + ' or a path to a .yaml file')
-        text, where = res.read_text(), name_or_path
-    try:
-        return yaml.safe_load(text), where
-    except yaml.YAMLError:
-        raise ConfigError(f'dispersion {where}: not valid YAML') from None
+    return read_named_yaml(name_or_path, 'hsv_studies', 'dispersions', 'dispersion')
 
 
 def load_dispersion(name_or_path: str, scenario_cls: type) -> Dispersion:
