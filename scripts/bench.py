@@ -22,7 +22,6 @@ import argparse
 import json
 import os
 import re
-import resource
 import statistics
 import subprocess
 import sys
@@ -317,23 +316,22 @@ def deliveries(extra: list[str]) -> float:
 
 def graph_run(extra: list[str], duration: float = 150.0) -> tuple[float, float, float]:
     with tempfile.TemporaryDirectory() as tmp:
-        cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run([PY, '-m', 'hsv_bringup.run', '--quiet', '--duration',
                                str(duration), '--out', f'{tmp}/r', *extra], capture_output=True,
                               text=True, timeout=900)
         wall = time.perf_counter() - t0
-        cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(proc.stderr)
     loop = float(re.search(r'the loop alone ([\d.]+) s', proc.stderr).group(1))
-    return wall, loop, (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
+    m = re.search(r'the nodes used (\d+) µs of CPU a step', proc.stderr)
+    return wall, loop, float(m.group(1)) if m else float('nan')
 
 
 def graph_section(n: int) -> None:
-    """Per configuration: the step time against the CPU bound (all processes' CPU per step,
-    measured from their rusage, over the cores: no loop can step faster), and the delivery
-    model of that CPU (deliveries a step x CPU per delivery from the ping-pong)."""
+    """Per configuration: the step time against the CPU bound (the CPU every node used per
+    step during the loop, read by hsv-run from /proc, over the cores: no loop can step faster),
+    and the delivery model of that CPU (deliveries a step x CPU per delivery, ping-pong)."""
     from bench_rtt import measure_rtt_us
     rtt = measure_rtt_us(2000, 'events', raw=True)
     per = (rtt['cpu_ping_us'] + rtt['cpu_echo_us']) / 2 if rtt['cpu_ping_us'] else None
@@ -343,17 +341,16 @@ def graph_section(n: int) -> None:
         f'costs ≈ {per:.0f} µs of CPU in a ping-pong; {cores} cores' if per else
         'CPU per delivery: n/a')
     for name, extra in CONFIGS.items():
-        short = statistics.median([graph_run(extra, 1.0)[2] for _ in range(n)])
         runs = repeat(lambda e=extra: graph_run(e), n)
         step = [1e6 * loop / 15000 for _, loop, _ in runs]
-        cpu = [1e6 * (c - short) / 14900 for _, _, c in runs]      # µs of CPU a step
+        cpu = [c for _, _, c in runs]        # µs of CPU a step of all nodes during the loop
         bound = [c / cores for c in cpu]
         d = deliveries(extra)
         say(f'{name}:')
         say(f'  whole {stats([w for w, _, _ in runs])} s, loop {stats([lp for _, lp, _ in runs])}'
             f' s (RTF {stats([150 / lp for _, lp, _ in runs])}), {stats(step)} µs/step; '
             f'start-up + report (whole − loop) {stats([w - lp for w, lp, _ in runs])} s')
-        say(f'  CPU of all processes {stats(cpu)} µs/step → bound {stats(bound)} µs/step '
+        say(f'  CPU of all nodes in the loop {stats(cpu)} µs/step → bound {stats(bound)} µs/step '
             f'(RTF {stats([1e4 / b for b in bound])}); step / bound '
             f'{stats([s_ / b for s_, b in zip(step, bound)])}')
         if per:

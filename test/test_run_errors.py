@@ -166,3 +166,26 @@ def test_ctrl_c_during_start_up_leaves_a_readable_bag_and_no_traceback(ros_launc
     _no_traceback(run.output(), _logs(run_dir))
     if (run_dir / 'bag').exists():
         open_bag(run_dir / 'bag')                    # opens (possibly empty)
+
+
+def test_a_run_leaving_the_fit_box_warns_on_the_console_and_in_its_record(ros_launch, tmp_path):
+    """--set plant.disturbance_amplitude_nm=3e7 drives alpha past 8 deg within 2 s: hsv-run
+    says so on the console (as hsv-simulate does), and metrics.json, the bag's run description
+    and the results table mark the run as outside the model's validity."""
+    import json
+
+    import yaml
+    run_dir = tmp_path / 'run'
+    run = ros_launch.start('run', [*RUN, '--out', str(run_dir), '--duration', '5', '--set',
+                                   'plant.disturbance_amplitude_nm=3e7', '--domain-id',
+                                   str(ros_launch.domain_id)])
+    ros_launch.wait_for_output(run, r'\| nominal/backstepping/node graph † \|', 120.0)
+    ros_launch.shutdown()
+    assert ros_launch.exit_codes['run'] == 0
+    err = run.output('stderr')
+    assert re.search(r'hsv-run: warning: t = [\d.]+ s: left the winged-cone fit box: alpha', err)
+    assert 'OUTSIDE the winged-cone fit box' in run.output('stdout')
+    metrics = json.loads((run_dir / 'metrics.json').read_text())
+    assert metrics['metrics']['outside_fit_box'][0].startswith('alpha from t = ')
+    info = yaml.safe_load(load_run(run_dir / 'bag').custom_data['hsv.run'])
+    assert info['outside_fit_box'][0].startswith('alpha from t = ')

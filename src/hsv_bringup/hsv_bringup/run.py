@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import signal
 import sys
 import time
@@ -158,6 +159,7 @@ class GraphRun:
         self.nodes = node_parameters(scenario, controller, run_dir, opts)
         self.params = params_file(self.nodes, run_dir)
         self.sim_t = 0.0
+        self.cpu_marks: list[tuple[float, float] | None] = [None, None]
         self.loop_wall_s = math.nan
         self.start = time.monotonic()
 
@@ -216,6 +218,8 @@ class GraphRun:
                 recorder.finish()          # read its last status lines too
             for rec in recorder.status[seen:]:
                 self.on_status(rec)
+                if rec['kind'] in ('progress', 'complete'):
+                    self.sample_cpu(sup, rec)
             seen = len(recorder.status)
             if rc is not None:
                 if rc == 0:
@@ -228,6 +232,30 @@ class GraphRun:
                 self.say('error: ' + self.node_failure(failed[0]), always=True)
                 return 1
             time.sleep(0.05)
+
+    def sample_cpu(self, sup: Any, rec: dict[str, Any]) -> None:
+        """CPU seconds of every node (all threads, /proc) at the first progress report and at
+        completion: the loop's CPU per step, which bounds its speed (CPU / cores)."""
+        cpu = 0.0
+        tick = os.sysconf('SC_CLK_TCK')
+        for p in sup.processes.values():
+            try:
+                fields = Path(f'/proc/{p.pid}/stat').read_text().rsplit(')', 1)[1].split()
+                cpu += (int(fields[11]) + int(fields[12])) / tick
+            except (OSError, ValueError, IndexError, TypeError):
+                return
+        mark = (float(rec['t_s']), cpu)
+        if rec['kind'] == 'progress' and self.cpu_marks[0] is None:
+            self.cpu_marks[0] = mark
+        elif rec['kind'] == 'complete':
+            self.cpu_marks[1] = mark
+
+    def loop_cpu_us(self) -> float | None:
+        """CPU of all nodes per step between the two marks (None if not measured)."""
+        a, b = self.cpu_marks
+        if a is None or b is None or b[0] <= a[0]:
+            return None
+        return 1e6 * (b[1] - a[1]) / ((b[0] - a[0]) * self.scenario.sample_rate_hz)
 
     def on_status(self, rec: dict[str, Any]) -> None:
         kind = rec['kind']
@@ -276,9 +304,11 @@ class GraphRun:
         wall = time.monotonic() - self.start
         d = self.scenario.duration_s
         steps = d * self.scenario.sample_rate_hz
+        cpu = self.loop_cpu_us()
         self.say(f'node graph: {d:g} s simulated in {wall:.2f} s (real-time factor {d / wall:.1f}; '
                  f'the loop alone {self.loop_wall_s:.2f} s, real-time factor '
-                 f'{d / self.loop_wall_s:.1f}, {1e6 * self.loop_wall_s / steps:.0f} µs a step)',
+                 f'{d / self.loop_wall_s:.1f}, {1e6 * self.loop_wall_s / steps:.0f} µs a step'
+                 + (f'; the nodes used {cpu:.0f} µs of CPU a step' if cpu else '') + ')',
                  always=True)
         try:
             from hsv_bag.runbag import load_run
