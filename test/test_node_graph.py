@@ -291,3 +291,26 @@ def test_clock_rate_and_recorder_selection_leave_the_loop_unchanged(ros_launch, 
     clocks = sorted(ts for t, ts in graph if t == '/clock')
     assert clocks == list(range(0, int(DURATION_S * 1e9) + 1, 100_000_000))
     assert not any(t in ('/hsv/true_state', '/hsv/controller/internals') for t, _ in graph)
+
+
+def test_parameters_that_cannot_change_mid_run_are_refused(ros_launch):
+    """``ros2 param set /eso eso.bandwidth_radps 7.0`` is refused with a reason: the observer's
+    gains are fixed for a run (read-only descriptors), instead of succeeding and changing
+    nothing."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    eso = ros_launch.start_module('eso', 'hsv_eso.node', '--ros-args', '-r', '__node:=eso')
+    ros_launch.wait_for_output(eso, r'\[eso\]: started', 30.0)
+    probe = ros_launch.ros
+    client = probe.call(lambda: probe.node.create_client(SetParameters, '/eso/set_parameters'))
+    assert client.wait_for_service(timeout_sec=20.0)
+    request = SetParameters.Request(parameters=[Parameter(
+        name='eso.bandwidth_radps', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                         double_value=7.0))])
+    future = probe.call(lambda: client.call_async(request))
+    deadline = time.monotonic() + 20.0
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    (result,) = future.result().results
+    assert not result.successful and 'read-only' in result.reason
+    ros_launch.shutdown()

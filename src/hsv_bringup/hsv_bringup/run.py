@@ -218,7 +218,7 @@ class GraphRun:
                 recorder.finish()          # read its last status lines too
             for rec in recorder.status[seen:]:
                 self.on_status(rec)
-                if rec['kind'] in ('progress', 'complete'):
+                if rec['kind'] == 'progress':
                     self.sample_cpu(sup, rec)
             seen = len(recorder.status)
             if rc is not None:
@@ -234,8 +234,8 @@ class GraphRun:
             time.sleep(0.05)
 
     def sample_cpu(self, sup: Any, rec: dict[str, Any]) -> None:
-        """CPU seconds of every node (all threads, /proc) at the first progress report and at
-        completion: the loop's CPU per step, which bounds its speed (CPU / cores)."""
+        """CPU seconds of every node (all threads, /proc) at the first and the last progress
+        report: the loop's CPU per step, which bounds its speed (CPU / cores)."""
         cpu = 0.0
         tick = os.sysconf('SC_CLK_TCK')
         for p in sup.processes.values():
@@ -245,9 +245,9 @@ class GraphRun:
             except (OSError, ValueError, IndexError, TypeError):
                 return
         mark = (float(rec['t_s']), cpu)
-        if rec['kind'] == 'progress' and self.cpu_marks[0] is None:
+        if self.cpu_marks[0] is None:
             self.cpu_marks[0] = mark
-        elif rec['kind'] == 'complete':
+        else:                   # the last progress report (at completion a node may be gone)
             self.cpu_marks[1] = mark
 
     def loop_cpu_us(self) -> float | None:
