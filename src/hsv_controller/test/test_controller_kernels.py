@@ -23,8 +23,8 @@ from hsv_controller.gains import GainTable, load_gain_table
 from hsv_controller.kernels import BacksteppingState
 from hsv_controller.tuning import DIVERGED_COST, DIVERGED_RATIO, PitchModel, prepare
 from hsv_eso.kernels import EsoState
+from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func
 from hsv_msgs_py.kernel_testing import kernels_of as _kernels
-from hsv_msgs_py.kernel_testing import result_difference
 
 # No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
 # .py_func, so the two agree bit for bit (hsv_msgs_py.kernels docstring); the brief's bound is
@@ -230,16 +230,8 @@ def test_every_kernel_has_cases():
 
 @pytest.mark.parametrize('name', sorted(CASES))
 def test_compiled_kernel_equals_py_func(name):
-    kernel = getattr(K, name)
-    worst = 0.0
     inputs = CASES[name]()
-    for label, args, check in inputs:
-        compiled = kernel(*args)
-        d = result_difference(compiled, kernel.py_func(*args))
-        assert d <= KERNEL_TOL, f'{name}, {label}: compiled and py_func differ by {d!r}'
-        if check is not None:
-            check(compiled)
-        worst = max(worst, d)
+    worst = assert_compiled_equals_py_func(K, name, inputs, KERNEL_TOL)
     print(f'\n{name}: largest compiled vs py_func difference {worst!r} ({len(inputs)} inputs)')
 
 

@@ -1,21 +1,18 @@
 """How every package's tests show that a compiled kernel equals its plain-Python ``.py_func``
 (ROS-free; used by the ``test_*_kernels.py`` of each package).
 
-A test module registers input cases per kernel with :class:`KernelCases` and gets two tests
-from :meth:`KernelCases.tests`: every ``@njit`` kernel defined in the module under test has
-cases, and on each case the compiled result equals the ``.py_func`` result to ``tol`` (0.0:
-without fastmath the same IEEE operations run in the same order, so they agree bit for bit).
+A test module keeps input cases per kernel and checks that every ``@njit`` kernel defined in the
+module under test has cases (:func:`kernels_of`) and that on each case the compiled result
+equals the ``.py_func`` result (:func:`assert_compiled_equals_py_func`, tolerance 0.0: without
+fastmath the same IEEE operations run in the same order, so they agree bit for bit).
 """
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from types import ModuleType
 from typing import Any
 
 import numpy as np
-
-Case = tuple[str, tuple, Callable[[Any], Any] | None]   # (label, args, optional check)
 
 
 def leaf_difference(a: Any, b: Any) -> float:
@@ -57,33 +54,18 @@ def kernels_of(module: ModuleType) -> set[str]:
             if hasattr(obj, 'py_func') and obj.py_func.__module__ == module.__name__}
 
 
-class KernelCases:
-    """Input cases per kernel of ``module``: ``@cases('name')`` on a function returning a list
-    of :data:`Case`."""
-
-    def __init__(self, module: ModuleType, tol: float = 0.0) -> None:
-        self.module, self.tol = module, tol
-        self.cases: dict[str, Callable[[], list[Case]]] = {}
-
-    def __call__(self, name: str) -> Callable:
-        def register(fn: Callable[[], list[Case]]) -> Callable[[], list[Case]]:
-            self.cases[name] = fn
-            return fn
-        return register
-
-    def missing(self) -> set[str]:
-        return kernels_of(self.module) ^ set(self.cases)
-
-    def check(self, name: str) -> float:
-        """Run kernel ``name`` compiled and as Python on every case; raises AssertionError on a
-        difference above ``tol`` or a failed check; returns the largest difference."""
-        kernel = getattr(self.module, name)
-        worst = 0.0
-        for label, args, check in self.cases[name]():
-            compiled = kernel(*args)
-            d = result_difference(compiled, kernel.py_func(*args))
-            assert d <= self.tol, f'{name}, {label}: compiled and py_func differ by {d!r}'
-            if check is not None:
-                check(compiled)
-            worst = max(worst, d)
-        return worst
+def assert_compiled_equals_py_func(module: ModuleType, name: str, inputs: list,
+                                   tol: float = 0.0) -> float:
+    """Run kernel ``name`` of ``module`` compiled and as its ``.py_func`` on every input
+    ``(label, args[, check])``; AssertionError on a difference above ``tol`` or a failed
+    check. Returns the largest difference (0.0 when they agree bit for bit)."""
+    kernel = getattr(module, name)
+    worst = 0.0
+    for label, args, *check in inputs:
+        compiled = kernel(*args)
+        d = result_difference(compiled, kernel.py_func(*args))
+        assert d <= tol, f'{name}, {label}: compiled and py_func differ by {d!r}'
+        if check and check[0] is not None:
+            check[0](compiled)
+        worst = max(worst, d)
+    return worst

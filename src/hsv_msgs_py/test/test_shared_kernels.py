@@ -17,8 +17,8 @@ import pytest
 from hsv_msgs_py import kernels as K
 from hsv_msgs_py.b0 import NOMINAL_A4_PER_PA, B0Config, compile_b0
 from hsv_msgs_py.config import ConfigError, flatten, from_flat
+from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func, result_difference
 from hsv_msgs_py.kernel_testing import kernels_of as _kernels
-from hsv_msgs_py.kernel_testing import result_difference
 from hsv_msgs_py.kernels import B0_LIVE, B0_SCHEDULE, B0Table, as_float_array
 
 # No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
@@ -64,14 +64,9 @@ def test_every_kernel_has_cases():
 
 @pytest.mark.parametrize('name', sorted(CASES))
 def test_compiled_kernel_equals_py_func(name):
-    kernel = getattr(K, name)
-    worst = 0.0
-    for label, args in CASES[name]:
-        d = result_difference(kernel(*args), kernel.py_func(*args))
-        assert d <= KERNEL_TOL, f'{name}, {label}: compiled and py_func differ by {d!r}'
-        worst = max(worst, d)
-    print(f'\n{name}: largest compiled vs py_func difference {worst!r} '
-          f'({len(CASES[name])} inputs)')
+    inputs = CASES[name]
+    worst = assert_compiled_equals_py_func(K, name, inputs, KERNEL_TOL)
+    print(f'\n{name}: largest compiled vs py_func difference {worst!r} ({len(inputs)} inputs)')
 
 
 def test_decorator_refuses_fastmath():

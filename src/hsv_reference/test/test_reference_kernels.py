@@ -14,8 +14,8 @@ import math
 import numpy as np
 import pytest
 
+from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func
 from hsv_msgs_py.kernel_testing import kernels_of as _kernels
-from hsv_msgs_py.kernel_testing import result_difference
 from hsv_reference import kernels as K
 from hsv_reference.profiles import csv_profile, reentry_profile, waypoint_profile
 
@@ -97,17 +97,8 @@ def test_every_kernel_has_cases():
 
 @pytest.mark.parametrize('name', sorted(CASES))
 def test_compiled_kernel_equals_py_func(name, tmp_path):
-    kernel = getattr(K, name)
-    worst = 0.0
     inputs = CASES[name](tmp_path)
-    assert inputs
-    for label, args, check in inputs:
-        compiled = kernel(*args)
-        d = result_difference(compiled, kernel.py_func(*args))
-        assert d <= KERNEL_TOL, f'{name}, {label}: compiled and py_func differ by {d!r}'
-        if check is not None:
-            check(compiled)
-        worst = max(worst, d)
+    worst = assert_compiled_equals_py_func(K, name, inputs, KERNEL_TOL)
     print(f'\n{name}: largest compiled vs py_func difference {worst!r} ({len(inputs)} inputs)')
 
 
