@@ -339,39 +339,13 @@ def plant_models(times_s: Sequence[float] | None = None
     return times, [PitchModel.from_coefficients(schedule.coefficients_at(t)) for t in times]
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``hsv-tune-adrc --out PATH [--seed N] [--maxiter N] [--popsize N]``."""
-    parser = argparse.ArgumentParser(
-        prog='hsv-tune-adrc',
-        description='Re-tune the ADRC kp, kd at the feature points on the winged-cone model '
-                    '(differential evolution; cost in hsv_controller.tuning).')
-    parser.add_argument('--out', required=True, help='output gain table YAML')
-    parser.add_argument('--seed', type=int, default=1, help='optimiser seed (default 1)')
-    parser.add_argument('--maxiter', type=int, default=100,
-                        help='generations per feature point (default 100)')
-    parser.add_argument('--popsize', type=int, default=15,
-                        help='population multiplier (x 2 parameters; default 15)')
-    args = parser.parse_args(argv)
-    if args.maxiter < 1 or args.popsize < 1:
-        parser.error('--maxiter and --popsize must be >= 1')
-    cfg = TuningConfig()
-    times, models = plant_models()
-    start = time.perf_counter()
-    table, results = tune_table(times, models, cfg, args.seed, args.maxiter, args.popsize)
-    elapsed = time.perf_counter() - start
-    paper = load_gain_table('paper')
-    paper_costs = table_costs(paper, times, models, cfg)
-    points = []
-    for t, m, r, pc in zip(times, models, results, paper_costs):
-        p = prepare(m, cfg)
-        points.append({'t_s': t, **dataclasses.asdict(m), 'cost': r.cost,
-                       'table1_cost': pc,
-                       'spectral_radius': spectral_radius(p, r.kp, r.kd), 'nfev': r.nfev})
-    date = datetime.datetime.now(datetime.UTC).strftime('%Y-%m-%d %H:%M UTC')
+def _header(args: argparse.Namespace, cfg: TuningConfig, elapsed: float, date: str,
+            times: Sequence[float], results: Sequence[Any], paper_costs: Sequence[float]) -> str:
+    """The comment block that says how the shipped table was made."""
     command = 'hsv-tune-adrc ' + ' '.join(
         ['--out', args.out, '--seed', str(args.seed), '--maxiter', str(args.maxiter),
          '--popsize', str(args.popsize)])
-    header = '\n'.join([
+    return '\n'.join([
         'ADRC gains (standard form, delta = (kp e + kd e_dot - f_hat)/b0) re-tuned on the '
         'winged-cone model',
         'at the feature points of the paper\'s Table 1 (section 4), as the paper did for its '
@@ -393,18 +367,44 @@ def main(argv: Sequence[str] | None = None) -> int:
         'Per-point cost, tuned vs Table 1 (same loop and cost): ' + ', '.join(
             f'{t:g} s {r.cost:.4g}/{pc:.4g}' for t, r, pc in zip(times, results, paper_costs)),
     ])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``hsv-tune-adrc --out PATH [--seed N] [--maxiter N] [--popsize N]``."""
+    parser = argparse.ArgumentParser(
+        prog='hsv-tune-adrc',
+        description='Re-tune the ADRC kp, kd at the feature points on the winged-cone model '
+                    '(differential evolution; cost in hsv_controller.tuning).')
+    parser.add_argument('--out', required=True, help='output gain table YAML')
+    parser.add_argument('--seed', type=int, default=1, help='optimiser seed (default 1)')
+    parser.add_argument('--maxiter', type=int, default=100,
+                        help='generations per feature point (default 100)')
+    parser.add_argument('--popsize', type=int, default=15,
+                        help='population multiplier (x 2 parameters; default 15)')
+    args = parser.parse_args(argv)
+    if args.maxiter < 1 or args.popsize < 1:
+        parser.error('--maxiter and --popsize must be >= 1')
+    cfg = TuningConfig()
+    times, models = plant_models()
+    start = time.perf_counter()
+    table, results = tune_table(times, models, cfg, args.seed, args.maxiter, args.popsize)
+    elapsed = time.perf_counter() - start
+    paper_costs = table_costs(load_gain_table('paper'), times, models, cfg)
+    points = [{'t_s': t, **dataclasses.asdict(m), 'cost': r.cost, 'table1_cost': pc,
+               'spectral_radius': spectral_radius(prepare(m, cfg), r.kp, r.kd), 'nfev': r.nfev}
+              for t, m, r, pc in zip(times, models, results, paper_costs)]
+    date = datetime.datetime.now(datetime.UTC).strftime('%Y-%m-%d %H:%M UTC')
     meta = {'form': 'standard', 'method': 'differential_evolution', 'seed': args.seed,
             'maxiter': args.maxiter, 'popsize': args.popsize, 'date': date,
             'elapsed_s': round(elapsed, 1), 'tuning_config': dataclasses.asdict(cfg),
             'points': points}
-    tuned = GainTable(table.times_s, table.kp, table.kd, meta)
-    save_gain_table(tuned, args.out, header)
+    save_gain_table(GainTable(table.times_s, table.kp, table.kd, meta), args.out,
+                    _header(args, cfg, elapsed, date, times, results, paper_costs))
     for t, r, pc in zip(times, results, paper_costs):
         print(f't = {t:6.1f} s  kp = {r.kp:9.4f}  kd = {r.kd:9.4f}  cost = {r.cost:.5f}  '
               f'(Table 1: {pc:.5f})')
     print(f'wrote {args.out} in {elapsed:.1f} s')
     return 0
-
 
 if __name__ == '__main__':
     sys.exit(main())
