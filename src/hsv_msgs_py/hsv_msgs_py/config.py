@@ -101,32 +101,35 @@ def validate(instance: Any, prefix: str = '') -> None:
     for f in dataclasses.fields(instance):
         spec = f.metadata.get('spec')
         value = getattr(instance, f.name)
-        path = prefix + f.name
         if spec is None or dataclasses.is_dataclass(value):
             continue
-        hint = types[f.name]
-        if hint is bool:
-            if not isinstance(value, bool):
-                raise ConfigError(f'{path} = {value!r} is not a boolean: allowed true or false')
-        elif hint is str:
-            if not isinstance(value, str) or (spec.choices is not None
-                                              and value not in spec.choices):
-                raise ConfigError(f'{path} = {value!r} is not allowed: allowed {spec.allowed()}')
-        elif hint in (float, int):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f'{path} = {value!r} is not a number: allowed {spec.allowed()}')
-            if hint is int and not isinstance(value, int):
-                raise ConfigError(f'{path} = {value!r} is not an integer: '
+        _check_field(prefix + f.name, types[f.name], spec, value)
+
+
+def _check_field(path: str, hint: Any, spec: FieldSpec, value: Any) -> None:
+    """One field's value against its type and spec (one-line :class:`ConfigError`)."""
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f'{path} = {value!r} is not a boolean: allowed true or false')
+    elif hint is str:
+        if not isinstance(value, str) or (spec.choices is not None
+                                          and value not in spec.choices):
+            raise ConfigError(f'{path} = {value!r} is not allowed: allowed {spec.allowed()}')
+    elif hint in (float, int):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f'{path} = {value!r} is not a number: allowed {spec.allowed()}')
+        if hint is int and not isinstance(value, int):
+            raise ConfigError(f'{path} = {value!r} is not an integer: '
+                              f'allowed {spec.allowed()}')
+        _check_number(path, value, spec)
+    elif typing.get_origin(hint) is tuple:
+        if not isinstance(value, tuple):
+            raise ConfigError(f'{path} = {value!r} is not a list')
+        for i, item in enumerate(value):
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                raise ConfigError(f'{path}[{i}] = {item!r} is not a number: '
                                   f'allowed {spec.allowed()}')
-            _check_number(path, value, spec)
-        elif typing.get_origin(hint) is tuple:
-            if not isinstance(value, tuple):
-                raise ConfigError(f'{path} = {value!r} is not a list')
-            for i, item in enumerate(value):
-                if isinstance(item, bool) or not isinstance(item, (int, float)):
-                    raise ConfigError(f'{path}[{i}] = {item!r} is not a number: '
-                                      f'allowed {spec.allowed()}')
-                _check_number(f'{path}[{i}]', item, spec)
+            _check_number(f'{path}[{i}]', item, spec)
 
 
 def _coerce(path: str, hint: Any, value: Any) -> Any:
@@ -176,16 +179,7 @@ def check_value(path: str, hint: Any, spec: FieldSpec, value: Any) -> Any:
     """``value`` coerced to the field's type and checked against its spec (the checks of
     :func:`validate`, for one value); raises :class:`ConfigError`."""
     value = _coerce(path, hint, value)
-
-    @dataclasses.dataclass(frozen=True)
-    class _One:
-        v: Any = dataclasses.field(metadata={'spec': spec})
-    _One.__annotations__['v'] = hint
-    try:
-        validate(_One(value))
-    except ConfigError as exc:
-        raise ConfigError(str(exc).replace('v = ', f'{path} = ', 1)
-                          .replace('v[', f'{path}[', 1)) from None
+    _check_field(path, hint, spec, value)
     return value
 
 
