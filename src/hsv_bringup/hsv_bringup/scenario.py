@@ -117,11 +117,7 @@ def _design_defaults_from_initial(data: dict[str, Any]) -> None:
 
 def load_scenario(name_or_path: str, overrides: Iterable[str] = ()) -> Scenario:
     """A scenario by shipped name or path, with ``key=value`` overrides applied."""
-    data, where = _read_yaml(name_or_path)
-    for text in overrides:
-        key, value = parse_override(text)
-        _set(data, key, value)
-    return scenario_of(data, where)
+    return scenario_of(*scenario_mapping(name_or_path, overrides))
 
 
 def scenario_of(data: dict[str, Any], where: str = 'scenario',

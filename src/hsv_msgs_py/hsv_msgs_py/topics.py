@@ -278,9 +278,10 @@ def _decode(topic: Topic, raw: bytes, fn: Any) -> Any:
 
 
 def unrecorded_names(unrecorded: str) -> set[str]:
-    """The set of contract topic names in a comma-separated list (as nodes get it)."""
-    return {n.strip().lstrip('/') if n.strip() != '/clock' else '/clock'
-            for n in unrecorded.split(',') if n.strip()}
+    """The contract topic names of a comma-separated list (as nodes get it), resolved like
+    every other topic name (:func:`contract_topic`)."""
+    topics = (contract_topic(n.strip()) for n in unrecorded.split(',') if n.strip())
+    return {t.name for t in topics if t is not None}
 
 
 def expected_subscribers(topic: Topic, unrecorded: str = '', count: int | None = None) -> int:
