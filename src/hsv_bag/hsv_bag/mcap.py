@@ -528,16 +528,15 @@ def scan_messages(buf, known_ops):
     return cids[:m], logs[:m], starts[:m], sizes[:m], -1
 
 
-_KNOWN_TABLE = np.zeros(256, dtype=np.bool_)
+KNOWN_OPCODES = np.zeros(256, dtype=np.bool_)   # _KNOWN_OPS as a table for the kernel
+KNOWN_OPCODES[list(_KNOWN_OPS)] = True
 
 
 def _chunk_messages(records: bytes, channel_ids: set[int] | None, where: str
                     ) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """{channel: (log times, payloads)} of one chunk's records (see message_arrays)."""
-    if not _KNOWN_TABLE.any():
-        _KNOWN_TABLE[list(_KNOWN_OPS)] = True
     buf = np.frombuffer(records, dtype=np.uint8)
-    cids, logs, starts, sizes, bad = scan_messages(buf, _KNOWN_TABLE)
+    cids, logs, starts, sizes, bad = scan_messages(buf, KNOWN_OPCODES)
     if bad >= 0:
         raise McapError(f'{where}: malformed record at byte {bad}')
     out = {}

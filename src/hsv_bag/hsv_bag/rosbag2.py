@@ -22,7 +22,7 @@ import functools
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -189,23 +189,18 @@ class BagWriter:
         """Append one chunk (see :meth:`hsv_bag.mcap.McapWriter.add_chunk`). On a failed write
         (disk full, I/O error) the bag is closed with what was complete and the OSError is
         raised again."""
-        if self.closed:
-            raise BagError(f'bag {self.path} is closed')
-        try:
-            self._mcap.add_chunk(records, index, start_ns, end_ns)
-            self._grow_reserve()
-        except OSError as exc:
-            self.error = exc
-            self._close_after_error()
-            raise
+        self._write(lambda: self._mcap.add_chunk(records, index, start_ns, end_ns))
 
-    def write_chunks(self, chunks: Sequence[tuple[bytes, Mapping[int, Sequence[tuple[int, int]]],
+    def write_chunks(self, chunks: Iterable[tuple[bytes, Mapping[int, Sequence[tuple[int, int]]],
                                                   int, int]]) -> None:
         """:meth:`write_chunk` for many chunks at once, compressed on every core."""
+        self._write(lambda: self._mcap.add_chunks(chunks))
+
+    def _write(self, append: Callable[[], None]) -> None:
         if self.closed:
             raise BagError(f'bag {self.path} is closed')
         try:
-            self._mcap.add_chunks(chunks)
+            append()
             self._grow_reserve()
         except OSError as exc:
             self.error = exc

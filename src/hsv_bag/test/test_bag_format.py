@@ -269,8 +269,7 @@ def test_the_record_scanner_kernel_equals_its_py_func_and_the_reader(bag):
     ci = reader.contents.chunks[0]
     with open(reader.path, 'rb') as f:
         records = reader.chunk_records(ci, f)
-    known = np.zeros(256, dtype=np.bool_)
-    known[list(mcap._KNOWN_OPS)] = True
+    known = mcap.KNOWN_OPCODES
     for data in (records, records[:len(records) // 2], records[:40] + b'\xff' + records[41:]):
         buf = np.frombuffer(data, dtype=np.uint8)
         got = mcap.scan_messages(buf, known)
