@@ -218,3 +218,43 @@ def test_acc_rows_round_trip():
     row = np.zeros(L.N_ACC)
     L._acc_row(acc, row)
     assert _same(L.acc_of_row(row), acc)
+
+
+LOOP_KERNELS_COMPARED = {'loop_step', 'loop_init', 'run_loop', '_acc_row', 'run_batch',
+                         '_list_of', '_push'}
+
+
+def test_every_loop_and_metrics_kernel_is_compared_with_its_py_func():
+    from hsv_bringup import metrics as M
+    from hsv_msgs_py.kernel_testing import kernels_of
+    assert kernels_of(L) == LOOP_KERNELS_COMPARED
+    assert kernels_of(M) == {'metrics_init', 'metrics_accumulate', 'metrics_values',
+                             'metrics_of_arrays'}      # test_metrics_kernels_equal_their_py_func
+
+
+def test_run_loop_run_batch_and_the_batch_list_equal_their_py_func():
+    from hsv_msgs_py.kernel_testing import result_difference
+    runs = [_lp(controller=c, extra=['duration_s=0.5', 'plant.pitch_noise_std_deg=0.01'])[2]
+            for c in ('backstepping', 'adrc')]
+    lp = runs[0]
+    assert result_difference(L.loop_init(lp), L.loop_init.py_func(lp)) == 0.0
+    def run(kernel):
+        tr, env = np.zeros((lp.final_step + 1, L.N_TRACE)), np.zeros(6)
+        return kernel(lp, L.loop_init(lp), lp.final_step, tr, env, 10), tr, env
+    (ls_c, st_c), tr_c, env_c = run(L.run_loop)
+    (ls_p, st_p), tr_p, env_p = run(L.run_loop.py_func)
+    assert st_c == st_p == 0 and result_difference(ls_c, ls_p) == 0.0
+    assert np.array_equal(tr_c, tr_p) and np.array_equal(env_c, env_p)
+    row_c, row_p = np.zeros(L.N_ACC), np.zeros(L.N_ACC)
+    L._acc_row(ls_c.acc, row_c)
+    L._acc_row.py_func(ls_c.acc, row_p)
+    assert np.array_equal(row_c, row_p, equal_nan=True)
+    typed_c = L._list_of(runs[0])
+    L._push(typed_c, runs[1])
+    typed_p = L._list_of.py_func(runs[0])
+    L._push.py_func(typed_p, runs[1])
+    assert len(typed_c) == len(typed_p) == 2
+    assert all(result_difference(a, b) == 0.0 for a, b in zip(typed_c, typed_p))
+    batch_c = L.run_batch(typed_c, 10, 6)
+    batch_p = L.run_batch.py_func(typed_c, 10, 6)
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(batch_c, batch_p))

@@ -23,7 +23,7 @@ from hsv_controller.gains import GainTable, load_gain_table
 from hsv_controller.kernels import BacksteppingState
 from hsv_controller.tuning import DIVERGED_COST, DIVERGED_RATIO, PitchModel, prepare
 from hsv_eso.kernels import EsoState
-from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func
+from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func, case_registry
 from hsv_msgs_py.kernel_testing import kernels_of as _kernels
 
 # No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
@@ -73,14 +73,7 @@ def _bs_args():
 STATES = [BacksteppingState(0.1, 0.1), BacksteppingState(0.3, 0.5), BacksteppingState(4.99, 9.9),
           BacksteppingState(0.1, 5.0)]
 
-CASES = {}
-
-
-def cases(name):
-    def register(fn):
-        CASES[name] = fn
-        return fn
-    return register
+CASES, cases = case_registry()
 
 
 @cases('backstepping_command')

@@ -54,6 +54,19 @@ def kernels_of(module: ModuleType) -> set[str]:
             if hasattr(obj, 'py_func') and obj.py_func.__module__ == module.__name__}
 
 
+def case_registry() -> tuple[dict[str, Any], Any]:
+    """(CASES, cases): ``@cases('kernel_name')`` on a function returning a kernel's inputs
+    stores it in ``CASES['kernel_name']``."""
+    registry: dict[str, Any] = {}
+
+    def cases(name: str) -> Any:
+        def register(fn: Any) -> Any:
+            registry[name] = fn
+            return fn
+        return register
+    return registry, cases
+
+
 def assert_compiled_equals_py_func(module: ModuleType, name: str, inputs: list,
                                    tol: float = 0.0) -> float:
     """Run kernel ``name`` of ``module`` compiled and as its ``.py_func`` on every input

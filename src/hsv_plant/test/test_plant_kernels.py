@@ -18,7 +18,11 @@ import numpy as np
 import pytest
 from scipy.optimize import root
 
-from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func, result_difference
+from hsv_msgs_py.kernel_testing import (
+    assert_compiled_equals_py_func,
+    case_registry,
+    result_difference,
+)
 from hsv_msgs_py.kernel_testing import kernels_of as _kernels
 from hsv_msgs_py.kernels import B0_SCHEDULE, B0Table, as_float_array
 from hsv_plant import kernels as K
@@ -109,14 +113,7 @@ def sd(t, x, fin_act, fin_in, p):
     return (t, *x, fin_act, fin_in, p)
 
 
-CASES = {}
-
-
-def cases(name):
-    def register(fn):
-        CASES[name] = fn
-        return fn
-    return register
+CASES, cases = case_registry()
 
 
 @cases('aero_coefficients')
