@@ -21,7 +21,7 @@ def assemble(plan: Plan, chunks: list[dict[str, Any]]) -> tuple[list[dict[str, A
                                                                 dict[str, np.ndarray]]:
     """The table's rows sorted by (run, controller) and the envelope per controller
     (runs, windows), from the chunks (each run once; the first copy wins)."""
-    by_run: dict[int, dict[str, Any]] = {}
+    by_run: dict[int, list[dict[str, Any]]] = {}
     env = {c: np.full((plan.runs, plan.windows), np.nan, dtype=np.float32)
            for c in plan.controllers}
     for ch in chunks:
@@ -35,15 +35,9 @@ def assemble(plan: Plan, chunks: list[dict[str, Any]]) -> tuple[list[dict[str, A
                                          int(ch['status'][ci, i]), metrics[ci][i],
                                          ch['errors'].get((ci, i), '')))
                 env[c][k] = ch['env'][ci, i]
-            by_run[k] = {'rows': rows}
-    rows = [r for k in sorted(by_run) for r in by_run[k]['rows']]
+            by_run[k] = rows
+    rows = [r for k in sorted(by_run) for r in by_run[k]]
     return rows, env
-
-
-def worst_draw(rows: list[dict[str, Any]], controller: str) -> dict[str, Any]:
-    mine = [r for r in rows if r['controller'] == controller]
-    peak = [r['max_err_deg'] if math.isfinite(r['max_err_deg']) else math.inf for r in mine]
-    return mine[int(np.argmax(peak))]
 
 
 def rerun_offline(plan: Plan, values: dict[str, Any], controller: str, run_dir: Path) -> Any:
@@ -93,8 +87,7 @@ def write_figures(plan: Plan, rows: list[dict[str, Any]], env: dict[str, np.ndar
                     fig_dir / 'envelope.png')
     F.plot_ecdf(rows, plan.controllers, fig_dir / 'ecdf.png')
     F.plot_scatter(rows, plan.controllers, plan.parsed.keys, fig_dir / 'scatter.png')
-    worst = worst_draw(rows, plan.controllers[0]) if len(plan.controllers) == 1 else max(
-        (worst_draw(rows, c) for c in plan.controllers), key=lambda r: r['max_err_deg'])
+    worst = table.worst_row(rows)            # the worst draw over every controller
     values = {k: worst[k] for k in plan.parsed.keys}
     runs = [Plotted(f'{c} (run #{worst["run"]})', run_data(run_trace(
         run_scenario(plan, values), c)), plan.base.plant.fin_limit_deg)
@@ -111,7 +104,7 @@ def worst_cases(plan: Plan, rows: list[dict[str, Any]], out: Path, generations: 
     from hsv_studies.worst_case import search
     found = {}
     for c in plan.controllers:
-        w = worst_draw(rows, c)
+        w = table.worst_row(rows, c)
         res = search(plan, c, {k: w[k] for k in plan.parsed.keys}, w['run'], w['max_err_deg'],
                      generations, say)
         run = rerun_offline(plan, res.values, c, out / 'worst-case' / c)

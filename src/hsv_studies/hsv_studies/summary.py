@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from hsv_bringup.metrics import COLUMNS, FAILURE_ERROR_DEG, METRIC_KEYS, TIE_REL
-from hsv_studies import stats
+from hsv_studies import stats, table
 from hsv_studies.chunks import Plan
 
 LABELS = {k: label for k, label, _ in COLUMNS}
@@ -29,16 +29,15 @@ def _per_controller(rows: Sequence[dict[str, Any]], plan: Plan, c: str) -> dict[
     failed = sum(1 for r in mine if r['failed'])
     outside = sum(1 for r in mine if not r['valid'])
     peak = np.array([r['max_err_deg'] for r in mine])
-    worst = int(np.nanargmax(np.where(np.isfinite(peak), peak, np.inf))) if n else -1
+    worst = table.worst_row(mine) if n else None
     lo, hi = stats.clopper_pearson(failed, n)
     return {'runs': n,
             'metrics': {k: stats.quantiles(np.array([r[k] for r in mine])) for k in METRIC_KEYS},
             'failures': {'count': failed, 'rate': failed / n if n else math.nan,
                          'ci95': [lo, hi]},
             'outside_fit_box': outside,
-            'worst_run': {'run': mine[worst]['run'], 'max_err_deg': mine[worst]['max_err_deg'],
-                          'values': {k: mine[worst][k] for k in plan.parsed.keys}}
-            if n else None,
+            'worst_run': {'run': worst['run'], 'max_err_deg': worst['max_err_deg'],
+                          'values': {k: worst[k] for k in plan.parsed.keys}} if worst else None,
             'sensitivity': {k: dict(zip(('rho', 'p'), stats.spearman(
                 np.array([r[k] for r in mine], dtype=float), peak)))
                 for k in plan.parsed.keys if _numeric([r[k] for r in mine])}}

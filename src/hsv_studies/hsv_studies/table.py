@@ -106,3 +106,11 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
 def metric_array(rows: Sequence[dict[str, Any]], controller: str, key: str) -> np.ndarray:
     """Column ``key`` of one controller's rows, in run order."""
     return np.array([r[key] for r in rows if r['controller'] == controller], dtype=float)
+
+
+def worst_row(rows: Sequence[dict[str, Any]], controller: str | None = None) -> dict[str, Any]:
+    """The row with the largest peak error max |e| (a non-finite one counts as the largest;
+    the first of equals), among ``controller``'s rows or all of them."""
+    mine = [r for r in rows if controller is None or r['controller'] == controller]
+    return max(mine, key=lambda r: r['max_err_deg'] if math.isfinite(r['max_err_deg'])
+               else math.inf)
