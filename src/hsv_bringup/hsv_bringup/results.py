@@ -24,14 +24,17 @@ class RunDirError(ValueError):
     """The run directory cannot be used (one line)."""
 
 
-def prepare_run_dir(out: str | None, scenario: str, controller: str, source: str) -> Path:
-    """``out`` (new, or an empty directory) or ``runs/<time>_<scenario>_<controller>_<source>``,
-    created. Raises :class:`RunDirError` for a directory that holds files or cannot be made."""
-    if out is None:
-        stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
-        path = Path('runs') / f'{stamp}_{scenario}_{controller}_{source}'
-    else:
-        path = Path(out)
+def run_dir_path(out: str | None, scenario: str, controller: str, source: str) -> Path:
+    """``out``, or ``runs/<time>_<scenario>_<controller>_<source>`` (not created)."""
+    if out is not None:
+        return Path(out)
+    stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
+    return Path('runs') / f'{stamp}_{scenario}_{controller}_{source}'
+
+
+def create_run_dir(path: Path) -> Path:
+    """Create ``path`` (new, or an empty directory). Raises :class:`RunDirError` for a
+    directory that holds files or cannot be made."""
     if path.exists():
         if not path.is_dir():
             raise RunDirError(f'--out {path} is a file: give a new directory')
@@ -46,6 +49,11 @@ def prepare_run_dir(out: str | None, scenario: str, controller: str, source: str
     except OSError as exc:
         raise RunDirError(f'cannot create --out {path}: {exc.strerror}') from None
     return path
+
+
+def prepare_run_dir(out: str | None, scenario: str, controller: str, source: str) -> Path:
+    """:func:`run_dir_path`, created (:func:`create_run_dir`)."""
+    return create_run_dir(run_dir_path(out, scenario, controller, source))
 
 
 def write_run_files(run_dir: Path, scenario: Any) -> None:

@@ -30,7 +30,7 @@ import yaml
 
 from hsv_bringup.offline import build_parser, overrides
 from hsv_bringup.recording import RecorderConfig
-from hsv_bringup.results import RunDirError, prepare_run_dir, write_run_files
+from hsv_bringup.results import RunDirError, create_run_dir, run_dir_path, write_run_files
 from hsv_bringup.scenario import (
     CONTROLLERS,
     NodeConfigs,
@@ -43,7 +43,7 @@ from hsv_bringup.scenario import (
 )
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import ConfigError
-from hsv_msgs_py.rosenv import DOMAIN_ID_ALLOWED, check_domain_id, ignore_stop_signals
+from hsv_msgs_py.rosenv import DOMAIN_ID_ALLOWED, choose_domain, ignore_stop_signals
 
 NODE_MODULES = {'recorder': 'hsv_bringup.recorder', 'reference': 'hsv_reference.node',
                 'eso': 'hsv_eso.node', 'controller': 'hsv_controller.node',
@@ -153,10 +153,11 @@ class GraphRun:
     """One node-graph run: start, watch, stop, report what the bag holds."""
 
     def __init__(self, scenario: Scenario, controller: str, run_dir: Path, domain_id: int,
-                 opts: GraphOptions) -> None:
+                 opts: GraphOptions, nodes: dict[str, Any] | None = None) -> None:
         self.scenario, self.controller, self.run_dir = scenario, controller, run_dir
         self.domain_id, self.opts = domain_id, opts
-        self.nodes = node_parameters(scenario, controller, run_dir, opts)
+        self.nodes = nodes if nodes is not None else node_parameters(scenario, controller,
+                                                                     run_dir, opts)
         self.params = params_file(self.nodes, run_dir)
         self.sim_t = 0.0
         self.cpu_marks: list[tuple[float, float] | None] = [None, None]
@@ -429,18 +430,16 @@ def main(argv: list[str] | None = None) -> int:
                               + ', '.join(CONTROLLERS))
         scenario = load_scenario(args.scenario, overrides(args))
         opts = options_of(args, scenario)
-        if args.domain_id is not None:
-            check_domain_id(args.domain_id, '--domain-id')
-        node_parameters(scenario, args.controller, Path('runs') / 'check', opts)  # all checks
-        run_dir = prepare_run_dir(args.out, scenario.name, args.controller, 'graph')
+        domain = choose_domain(args.domain_id)
+        run_dir = run_dir_path(args.out, scenario.name, args.controller, 'graph')
+        nodes = node_parameters(scenario, args.controller, run_dir, opts)   # every check first
+        create_run_dir(run_dir)
     except (ConfigError, RunDirError, ValueError, OSError) as exc:
         print(f'hsv-run: error: {exc}', file=sys.stderr)
         return 2
-    from hsv_msgs_py.rosenv import choose_domain
-
-    domain = choose_domain(args.domain_id)
     write_run_files(run_dir, scenario)
-    code = GraphRun(scenario, args.controller, run_dir, domain, opts).run(restore_signals=False)
+    code = GraphRun(scenario, args.controller, run_dir, domain, opts, nodes).run(
+        restore_signals=False)
     if code == 0 and args.plot:
         from hsv_bringup.figures import plot_run_dir
         for path in plot_run_dir(run_dir):
