@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from hsv_bag.mcap import MESSAGE_FIXED, MESSAGE_HEADER, OP_MESSAGE
-from hsv_bag.rosbag2 import BagError, BagTopic, BagWriter, open_bag
+from hsv_bag.rosbag2 import Bag, BagError, BagTopic, BagWriter, open_bag
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.codecs import decode_joint_state, decode_pitch_trajectory
 
@@ -301,10 +301,11 @@ def _decode_topic(topic: str, payloads: np.ndarray | list[bytes], path: Path
             np.array(rows, dtype=float).reshape(len(rows), -1))
 
 
-def load_run(path: Path | str) -> RunData:
-    """Read a run bag onto its sample grid (the stamps of ``hsv/measured``); NaN where a
-    sample's message is missing. Needs ``hsv/measured``; every other topic is optional."""
-    bag = open_bag(path)
+def load_run(path: Path | str | Bag) -> RunData:
+    """Read a run bag (a path, or a :class:`~hsv_bag.rosbag2.Bag` already opened and checked)
+    onto its sample grid (the stamps of ``hsv/measured``); NaN where a sample's message is
+    missing. Needs ``hsv/measured``; every other topic is optional."""
+    bag = path if isinstance(path, Bag) else open_bag(path)
     contract = {}
     for name, _type in bag.topics.values():
         t = T.contract_topic(name)

@@ -314,7 +314,7 @@ class GraphRun:
         try:
             from hsv_bag.runbag import load_run
             from hsv_bringup.results import MissingTopics, metrics_of, run_info_of
-            run = load_run(bag)
+            run = load_run(state['bag'])      # opened and checked once, by bag_state
             info = run_info_of(run)
             print(report(self.run_dir, run, info, metrics_of(run), bag))
         except (BagError, MissingTopics) as exc:
@@ -334,8 +334,8 @@ def bag_state(bag: Path) -> dict[str, Any]:
         b = open_bag(resolve_bag(bag))
         c = b.reader.contents
         last = f'up to t = {c.end_ns / T.NS_PER_S:.2f} s' if c.message_count else 'empty'
-        return {'error': False, 'text': f'bag closed (readable, {last}, {c.message_count} '
-                                        f'messages): {bag}'}
+        return {'error': False, 'bag': b, 'text': f'bag closed (readable, {last}, '
+                                                  f'{c.message_count} messages): {bag}'}
     except BagError as exc:
         try:
             found = mcap.scan(bag / 'bag.mcap')
