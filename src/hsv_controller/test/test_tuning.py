@@ -4,10 +4,11 @@ Verifies: the state space of eqs. (4)-(6) and its exact ZOH discretisation; the 
 (closed-form ITAE of no response, saturation time at the saturation edge, the discrete
 derivative stability limit, the diverged cost); the linear loop map against the loop itself;
 a whole population's costs in one call equal the one-by-one costs; determinism (same seed and
-budget, same result bit for bit, for tune_point and the CLI); the shipped tuned table: how it
-was made, its stored costs, its stability, that tune_table reproduces it from its stored models
-bit for bit and from the current design schedule to 1e-9, and that its models are the current
-schedule's.
+budget, same result bit for bit on one machine, for tune_point and the CLI); the shipped tuned
+table: how it was made, its stored costs, its stability, that tune_table reproduces it from its
+stored models and from the current design schedule (within the optimiser's last generation: the
+matrix exponential is scipy's, its last bits are the CPU's), and that its models are the
+current schedule's.
 """
 
 import math
@@ -50,10 +51,19 @@ STORED_COST_REL_TOL = 1e-6
 LINEARITY_REL_TOL = 1e-6
 LINEARITY_ABS_TOL = 1e-12
 # The design schedule (hsv_plant) moved by ~1e-10 relative with the kernels' rewrite (measured
-# a1..a6 of the shipped meta vs now: <= 2e-9 relative, on the tiny a5 at 150 s); the re-tuned
-# kp, kd then move in their last bits (measured 3.4e-11 kp, 1.2e-10 kd): 1e-9 relative.
+# a1..a6 of the shipped meta vs now: <= 2e-9 relative, on the tiny a5 at 150 s).
 SCHEDULE_MOVE_REL_TOL = 1e-9
 SCHEDULE_MOVE_ABS_TOL = 1e-12
+# Re-tuning: Φ, Γ come from scipy's expm (BLAS, LAPACK), whose last bits depend on the CPU
+# (OpenBLAS's SkylakeX, Haswell and Sandybridge kernels give three different Φ), and the costs
+# then move by up to 3e-14 relative (measured). Differential evolution compares costs, and its
+# last generations are near-ties (each point's population spans <= 1.2e-10 in kp, 1.4e-8 in kd,
+# 3.4e-10 in cost, relative): a selection can flip and the winner moves inside that span.
+# Measured with the costs perturbed on purpose: by 1e-13 relative the table moves by <= 3.3e-15
+# (30 trials), by 1e-11 <= 3.5e-9, by 1e-10 <= 2.5e-8 (and the models' move of ~1e-10 with the
+# kernels' rewrite moved it by 1.2e-10). A different seed moves it by 2e-2 (kd at 150 s); a
+# different budget shows in nfev, compared exactly.
+RETUNE_REL_TOL = 5e-8
 # The shipped tuned gains: overshoot within the 5 % allowance plus 1 % slack, ITAE below 1 s².
 SHIPPED_OVERSHOOT_LIMIT = 0.05 + 0.01
 SHIPPED_ITAE_LIMIT_S2 = 1.0
@@ -128,7 +138,7 @@ def test_closed_loop_matrix_matches_the_float_loop(design_model):
 def test_reproducible_with_small_budget(design_model):
     a = tune_point(design_model, seed=7, maxiter=3, popsize=4)
     b = tune_point(design_model, seed=7, maxiter=3, popsize=4)
-    assert a == b                                   # bit for bit
+    assert a == b                                   # bit for bit: one process, one BLAS
     assert a.nfev == (3 + 1) * 4 * 2                # tol = 0: exactly maxiter generations
     cfg = TuningConfig()
     assert cfg.kp_min <= a.kp <= cfg.kp_max and cfg.kd_min <= a.kd <= cfg.kd_max
@@ -223,13 +233,20 @@ def test_a_diverged_response_costs_more_the_earlier_it_diverges(design_model):
     assert tuning_cost(p, -50.0, 1.0) > tuning_cost(p, 1.0, -20.0)
 
 
-def test_shipped_table_is_reproduced_from_its_models_bit_for_bit(shipped):
+def _largest_relative_difference(a, b):
+    return max(abs(x / y - 1.0) for x, y in zip(a.kp + a.kd, b.kp + b.kd))
+
+
+def test_shipped_table_is_reproduced_from_its_models(shipped):
     table, models = shipped
     meta = table.meta
     again, results = tune_table(table.times_s, models, seed=meta['seed'],
                                 maxiter=meta['maxiter'], popsize=meta['popsize'])
+    print(f'\nre-tuned from the stored models vs shipped: largest relative difference '
+          f'{_largest_relative_difference(again, table):.1e}')
     assert again.times_s == table.times_s
-    assert again.kp == table.kp and again.kd == table.kd
+    assert again.kp == pytest.approx(table.kp, rel=RETUNE_REL_TOL)
+    assert again.kd == pytest.approx(table.kd, rel=RETUNE_REL_TOL)
     assert [r.nfev for r in results] == [pt['nfev'] for pt in meta['points']]
 
 
@@ -239,8 +256,7 @@ def test_shipped_table_is_reproduced_from_the_current_schedule(shipped):
     times, models = plant_models()
     again, _ = tune_table(times, models, seed=meta['seed'], maxiter=meta['maxiter'],
                           popsize=meta['popsize'])
-    worst = max(abs(a / b - 1.0) for a, b in zip(again.kp + again.kd, table.kp + table.kd))
     print(f'\nre-tuned on the current schedule vs shipped: largest relative difference '
-          f'{worst:.1e}')
-    assert again.kp == pytest.approx(table.kp, rel=SCHEDULE_MOVE_REL_TOL)
-    assert again.kd == pytest.approx(table.kd, rel=SCHEDULE_MOVE_REL_TOL)
+          f'{_largest_relative_difference(again, table):.1e}')
+    assert again.kp == pytest.approx(table.kp, rel=RETUNE_REL_TOL)
+    assert again.kd == pytest.approx(table.kd, rel=RETUNE_REL_TOL)

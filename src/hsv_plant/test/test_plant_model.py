@@ -2,8 +2,9 @@
 
 Verifies: the vehicle constants and the fits against the note's coefficient spot values; the
 analytic partials against finite differences; the fit-validity box; the US76 table (rebuilt
-from ambiance it is identical to the shipped file, bit for bit; it matches ambiance at random
-altitudes and the note's check values; a tampered file is refused); that mass, inertia,
+from ambiance it is the shipped file: the grid bit for bit, the cells up to the rounding of
+numpy's exp and log, and that comparison sees a changed grid or cell; it matches ambiance at
+random altitudes and the note's check values; a tampered file is refused); that mass, inertia,
 disturbance, the fin limit, the actuator lag and the spherical option enter the right equations
 of eq. (1); a1..a7 against finite differences of the nonlinear derivative and a4 against the
 note; one-line errors for bad inputs; no rclpy in the math.
@@ -24,12 +25,15 @@ from hsv_msgs_py.config import ConfigError, from_mapping
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import (
     ALTITUDE_RANGE_M,
+    REBUILD_LN_RHO_TOL,
+    REBUILD_SOUND_REL_TOL,
     AtmosphereRangeError,
     atmosphere_table,
     build_table,
     density_and_speed_of_sound,
     density_kgpm3,
     speed_of_sound_mps,
+    table_change,
 )
 from hsv_plant.dynamics import PlantConfig, compile_plant, state_derivative, status_message
 from hsv_plant.linearize import fin_effectiveness_radps2, linear_coefficients
@@ -151,17 +155,48 @@ def test_vehicle_rejects_non_positive_constant():
 
 # -- atmosphere ----------------------------------------------------------------------------
 
-def test_rebuilt_table_is_the_shipped_one_bit_for_bit():
-    built, shipped = build_table(), atmosphere_table()
-    for name in K.AtmosphereTable._fields:
-        new, old = getattr(built, name), getattr(shipped, name)
-        if isinstance(old, np.ndarray):
-            assert isinstance(new, np.ndarray) and new.dtype == old.dtype, name
-            assert new.shape == old.shape and np.array_equal(new, old), name
-        else:
-            assert new == old, name
+def test_rebuilt_table_is_the_shipped_one():
+    """The grid bit for bit, the cells within the rounding of numpy's exp and log on this CPU
+    (hsv_plant.atmosphere, REBUILD_LN_RHO_TOL; test/test_other_cpus.py rebuilds it with numpy's
+    SIMD paths switched off)."""
+    shipped = atmosphere_table()
+    change = table_change(build_table(), shipped)
+    print(f'\nrebuilt table vs shipped: grid {change.grid_field or "identical"}, largest change '
+          f'in a cell: ln rho {change.ln_rho:.1e}, a {change.sound_rel:.1e} (relative)')
+    assert change.within_rounding(), change
     assert (K.ATM_H_LO_M, K.ATM_H_HI_M) == (shipped.h_lo_m, shipped.h_hi_m) == ALTITUDE_RANGE_M
-    assert np.array_equal(K._ATM_COEF, shipped.coef)          # what the kernels froze
+    assert np.array_equal(K._ATM_COEF, shipped.coef)          # what the kernels froze: a copy
+
+
+def _with(table, **fields):
+    return table._replace(**{k: np.array(v) for k, v in fields.items()})
+
+
+def test_table_comparison_sees_a_changed_grid_or_cell():
+    shipped = atmosphere_table()
+    ulp_later = shipped.starts_m.copy()
+    ulp_later[3] = np.nextafter(ulp_later[3], np.inf)
+    assert table_change(_with(shipped, starts_m=ulp_later), shipped).grid_field == 'starts_m'
+    assert table_change(_with(shipped, offsets=shipped.offsets.astype(np.float64)),
+                        shipped).grid_field == 'offsets'
+    assert table_change(shipped._replace(h_hi_m=shipped.h_hi_m + 1.0),
+                        shipped).grid_field == 'h_hi_m'
+    # A few ulps in every coefficient are rounding ...
+    rounded = shipped.coef * (1.0 + 8e-16 * np.random.default_rng(5).choice([-1, 1],
+                                                                             shipped.coef.shape))
+    assert table_change(_with(shipped, coef=rounded), shipped).within_rounding()
+    # ... five times the bound in one cell of ln ρ or of a is not ...
+    for row, step, tol in ((1, 5 * REBUILD_LN_RHO_TOL, REBUILD_LN_RHO_TOL),
+                           (7, 5 * REBUILD_SOUND_REL_TOL * 300.0, REBUILD_SOUND_REL_TOL)):
+        coef = shipped.coef.copy()
+        coef[row, 900] += step
+        change = table_change(_with(shipped, coef=coef), shipped)
+        assert change.grid_field is None and not change.within_rounding()
+        assert max(change.ln_rho, change.sound_rel) > tol
+    # ... nor is a NaN.
+    coef = shipped.coef.copy()
+    coef[0, 5] = math.nan
+    assert not table_change(_with(shipped, coef=coef), shipped).within_rounding()
 
 
 def test_a_modified_table_file_is_refused(tmp_path):

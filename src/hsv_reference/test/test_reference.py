@@ -280,7 +280,8 @@ def _write_csv(path, times, pitches_deg, header='time_s,pitch_deg'):
 
 def test_csv_round_trip(tmp_path):
     times = np.arange(0.0, 60.0 + CSV_DT_S / 2, CSV_DT_S)
-    path = _write_csv(tmp_path / 'ref.csv', times, _pitch_deg(times))
+    pitch_deg = _pitch_deg(times)
+    path = _write_csv(tmp_path / 'ref.csv', times, pitch_deg)
     p = csv_profile(path)
     probe = np.linspace(0.0, 60.0, 1777)[1:-1]  # the ends are held (zero derivatives)
     got = np.array([p.sample(t) for t in probe])
@@ -292,9 +293,10 @@ def test_csv_round_trip(tmp_path):
     ref = CubicSpline(times, np.radians(_pitch_deg(times)), bc_type='not-a-knot')
     for nu in range(3):
         assert np.max(np.abs(got[:, nu] - ref(probe, nu))) < SPLINE_EVAL_TOL
-    # Held outside the table, zero derivatives.
-    assert p.sample(-3.0) == (math.radians(_pitch_deg(0.0)), 0.0, 0.0)
-    assert p.sample(61.0) == (math.radians(_pitch_deg(60.0)), 0.0, 0.0)
+    # Held outside the table, zero derivatives: the file's first and last pitch, exactly (the
+    # numbers written, not np.sin evaluated again: numpy may round an array and a scalar apart).
+    assert p.sample(-3.0) == (math.radians(pitch_deg[0]), 0.0, 0.0)
+    assert p.sample(61.0) == (math.radians(pitch_deg[-1]), 0.0, 0.0)
     assert p.duration_hint_s == 60.0
 
 
