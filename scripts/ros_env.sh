@@ -1,10 +1,11 @@
 # shellcheck shell=bash
-# Environment for ROS 2 processes that keeps all traffic on this host.
+# Environment for ROS 2 processes that keeps all traffic, and every socket, on this host.
 #
 # Usage (bash only):   source "$(dirname "${BASH_SOURCE[0]}")/ros_env.sh"
 #
-# Sets the same variables as hsv_msgs_py.rosenv.ros_environment():
-#   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST   no multicast, discovery peer 127.0.0.1
+# Sets exactly what hsv_msgs_py.rosenv.ros_environment() sets (it evaluates that module's
+# ros_variables, printed by `python -m hsv_msgs_py.rosenv`):
+#   ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT  rmw_fastrtps leaves the participant to the profile
 #   RMW_IMPLEMENTATION=rmw_fastrtps_cpp
 #   FASTRTPS_DEFAULT_PROFILES_FILE            <repo>/src/hsv_msgs_py/hsv_msgs_py/config/fastdds_localhost.xml
 #   FASTDDS_DEFAULT_PROFILES_FILE             (same; Fast DDS 3.x name)
@@ -12,7 +13,12 @@
 #   RCUTILS_COLORIZED_OUTPUT=0, PYTHONUNBUFFERED=1
 #   ROS_DOMAIN_ID                             kept as it is (see below)
 # and unsets ROS_STATIC_PEERS, ROS_DISCOVERY_SERVER, ROS_LOCALHOST_ONLY and
-# FASTDDS_BUILTIN_TRANSPORTS, which could widen discovery or bypass the profile.
+# FASTDDS_BUILTIN_TRANSPORTS, which could widen discovery or bypass the profile. The profile
+# binds every DDS socket to 127.0.0.1 (shared memory carries the data).
+#
+# HSV_DDS_INTERFACE=<IPv4 address of this host> opts in to DDS on that interface too (several
+# hosts): a generated profile, ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, ROS_STATIC_PEERS kept (see
+# README, Network). A bad value is one error line and `return 2` (exit 2 in the scripts).
 #
 # ROS_DOMAIN_ID is left as it is: every tool takes --domain-id, else $ROS_DOMAIN_ID, else its
 # own rule (hsv-run reserves a free id for its graph, hsv-replay joins ROS's default domain 0);
@@ -24,17 +30,16 @@ if [[ "${BASH_SOURCE[0]}" == "$0" ]]; then
 fi
 
 _hsv_repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-_hsv_profile="${HSV_FASTDDS_PROFILE:-${_hsv_repo_root}/src/hsv_msgs_py/hsv_msgs_py/config/fastdds_localhost.xml}"
-if [[ ! -f "${_hsv_profile}" ]]; then
-    echo "ros_env.sh: Fast DDS profile not found: ${_hsv_profile}" >&2
+_hsv_python="${_hsv_repo_root}/.venv/bin/python"
+[[ -x "${_hsv_python}" ]] || _hsv_python=python3
+# rosenv is standard-library only: it runs from the source tree with any Python 3.
+# SIGINT is ignored in the subshell: a Ctrl-C meanwhile is the caller's (its trap or its
+# default action), never a traceback from this helper.
+if _hsv_exports="$(trap '' INT; PYTHONPATH="${_hsv_repo_root}/src/hsv_msgs_py" \
+                   "${_hsv_python}" -m hsv_msgs_py.rosenv)"; then
+    eval "${_hsv_exports}"
+    unset _hsv_repo_root _hsv_python _hsv_exports
+else
+    unset _hsv_repo_root _hsv_python _hsv_exports
+    return 2
 fi
-
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
-export FASTRTPS_DEFAULT_PROFILES_FILE="${_hsv_profile}"
-export FASTDDS_DEFAULT_PROFILES_FILE="${_hsv_profile}"
-export RCUTILS_COLORIZED_OUTPUT=0
-export PYTHONUNBUFFERED=1
-unset ROS_STATIC_PEERS ROS_DISCOVERY_SERVER ROS_LOCALHOST_ONLY FASTDDS_BUILTIN_TRANSPORTS
-
-unset _hsv_repo_root _hsv_profile

@@ -76,7 +76,7 @@ def test_talker_readiness_topic_and_clean_sigint_exit(ros_launch: Launcher) -> N
 def test_child_environment_is_localhost_only(ros_launch: Launcher) -> None:
     env = ros_launch.child_environment()
     assert env['ROS_DOMAIN_ID'] == str(ros_launch.domain_id)
-    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'   # the profile decides
     assert env['RMW_IMPLEMENTATION'] == 'rmw_fastrtps_cpp'
     assert Path(env['FASTRTPS_DEFAULT_PROFILES_FILE']).is_file()
     assert env['FASTDDS_DEFAULT_PROFILES_FILE'] == env['FASTRTPS_DEFAULT_PROFILES_FILE']

@@ -1,18 +1,26 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS 2.14 profile: keep every byte on this host.
+  Fast DDS 2.14 profile: keep every byte, and every socket, on this host.
 
   Used through FASTRTPS_DEFAULT_PROFILES_FILE (the variable Fast DDS 2.x reads;
   FASTDDS_DEFAULT_PROFILES_FILE is the Fast DDS 3.x name, set too for later
-  distributions). scripts/ros_env.sh and hsv_msgs_py.rosenv set both.
+  distributions). scripts/ros_env.sh and hsv_msgs_py.rosenv set both, with
+  ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT: rmw_fastrtps then builds the
+  participant from this profile alone. (With LOCALHOST it appends a UDPv4
+  transport of its own without allowlist, which binds a socket on 0.0.0.0 and
+  one on every interface's address.)
 
   The builtin transports (SHM + UDPv4 on every interface) are replaced by:
     - shared memory, which carries the data between processes on this host;
     - UDPv4 bound to 127.0.0.1 only, which carries discovery and anything
       shared memory cannot (e.g. samples larger than the SHM segment).
-  Together with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (no multicast, the
-  initial peer is 127.0.0.1) no locator on a non-loopback interface is ever
-  announced or used.
+  Discovery listens on a unicast locator on 127.0.0.1 (none on multicast) and
+  announces to the initial peers 127.0.0.1 (the first 32 participant ports of
+  the domain, maxInitialPeersRange). Every socket is bound to 127.0.0.1.
+
+  HSV_DDS_INTERFACE=<address> (hsv_msgs_py.rosenv.interface_profile_path)
+  generates a copy with <address> added to the allowlist and the block
+  between the loopback-discovery markers removed (Fast DDS's own discovery).
 
   A file that does not parse is reported on stderr as "[XMLPARSER Error]" and
   Fast DDS silently continues with its defaults: check for that line.
@@ -30,6 +38,9 @@
         <interfaceWhiteList>
           <address>127.0.0.1</address>
         </interfaceWhiteList>
+        <!-- Participants of a domain a process can find on this host: it announces to
+             the first 32 participant ports (rmw_fastrtps's LOCALHOST value; Fast DDS: 4). -->
+        <maxInitialPeersRange>32</maxInitialPeersRange>
       </transport_descriptor>
     </transport_descriptors>
 
@@ -42,6 +53,15 @@
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
         <builtin>
+          <!-- loopback-discovery:start -->
+          <!-- A unicast locator (so no default multicast one) and the initial peers. -->
+          <metatrafficUnicastLocatorList>
+            <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+          </metatrafficUnicastLocatorList>
+          <initialPeersList>
+            <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+          </initialPeersList>
+          <!-- loopback-discovery:end -->
           <discovery_config>
             <!-- Participant announcement period (Fast DDS default 3 s). Measured here: a
                  process that joins after the others' initial announcements often matches
