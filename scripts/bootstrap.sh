@@ -12,7 +12,10 @@ venv="$repo/.venv"
 python="${HSV_PYTHON:-python3.11}"
 command -v "$python" >/dev/null 2>&1 || python=python3
 pip_quiet=(--quiet --disable-pip-version-check)
-lock_stamp="$({ cat "$repo/requirements.lock"; "$python" -c 'import sys; print(sys.version)'; } | sha256sum | cut -d' ' -f1)"
+# (the interpreter's version is read with SIGINT ignored: a Ctrl-C meanwhile must not print a
+# KeyboardInterrupt traceback; the calling script's trap reports it)
+py_version="$(trap '' INT; "$python" -c 'import sys; print(sys.version)')"
+lock_stamp="$({ cat "$repo/requirements.lock"; echo "$py_version"; } | sha256sum | cut -d' ' -f1)"
 pkg_stamp="$(cat "$repo"/src/*/setup.py "$repo"/src/*/setup.cfg "$repo"/src/*/package.xml 2>/dev/null | sha256sum | cut -d' ' -f1)"
 have_lock="$(cat "$venv/.hsv-lock-stamp" 2>/dev/null || true)"
 have_pkg="$(cat "$venv/.hsv-pkg-stamp" 2>/dev/null || true)"

@@ -35,6 +35,9 @@ Pitfalls handled here:
   the profile and discovery variables into ``os.environ`` before its first ``rclpy.init``.
 * A process killed by SIGKILL leaves its ``/dev/shm/fastrtps_*`` files behind; at close the
   launcher removes the ones created during its lifetime whose owner is gone.
+* A test runner started as a background job has SIGINT ignored, and a child would keep that
+  across exec (and never stop on the SIGINT a test sends it, as a terminal's Ctrl-C): every
+  child starts with SIGINT and SIGTERM at their defaults, unblocked (the supervisor does it).
 """
 from __future__ import annotations
 

@@ -74,8 +74,8 @@ class Recorder(HsvNode):
         self.run_info = yaml.safe_load(self.cfg.run_yaml) if self.cfg.run_yaml else {}
         if not isinstance(self.run_info, dict):
             self.run_info = {}
-        # run_node builds the node with SIGINT/SIGTERM held: a stop signal arriving now is
-        # handled once the node exists, and then closes the bag (readable, maybe empty).
+        # Under run_node a stop signal only sets a flag: one arriving now is handled once the
+        # node exists, and then closes the bag (readable, maybe empty).
         self.bag = RunBagWriter(self.cfg.bag_path,
                                 {SCENARIO_KEY: self.cfg.scenario_yaml,
                                  RUN_KEY: self.cfg.run_yaml, PARAMS_KEY: self.cfg.params_yaml},

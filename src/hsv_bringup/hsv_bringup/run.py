@@ -13,15 +13,28 @@ before the run directory is created. The run ends when the recorder has the fina
 (exit 0), when any node fails or the recorder's watchdog fires (exit 1, naming the node or the
 silent topic), or on Ctrl-C / SIGTERM (exit 130). On every path all nodes are stopped (SIGINT →
 SIGTERM → SIGKILL), and what the bag holds is read back before it is reported.
+
+Ctrl-C at any instant: from the first line of the program on, SIGINT and SIGTERM only set a
+flag (:mod:`hsv_msgs_py.stop_signals`; never a ``KeyboardInterrupt`` inside an import or a
+compiled kernel's dispatch); checkpoints between the start-up phases and the watch loop turn it
+into the interrupted path: one line, exit code 130, and either no run directory (interrupted
+before the recorder opened the bag: what was written is removed) or one with a readable bag.
 """
 from __future__ import annotations
+
+import sys
+
+if __name__ == '__main__' or sys.argv[0].rsplit('/', 1)[-1] == 'hsv-run':
+    # The program, before its imports (numba, rclpy: a second or more): a stop signal from
+    # here on is a flag that main() handles (also one that scripts/run.sh held blocked).
+    from hsv_msgs_py import stop_signals as _stop_signals
+    _stop_signals.defer()
 
 import argparse
 import dataclasses
 import math
 import os
-import signal
-import sys
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -41,9 +54,11 @@ from hsv_bringup.scenario import (
     parameters_yaml,
     run_info,
 )
+from hsv_msgs_py import stop_signals
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import ConfigError
-from hsv_msgs_py.rosenv import DOMAIN_ID_ALLOWED, choose_domain, ignore_stop_signals
+from hsv_msgs_py.rosenv import DOMAIN_ID_ALLOWED, choose_domain
+from hsv_msgs_py.status import EXIT_INTERRUPTED
 
 NODE_MODULES = {'recorder': 'hsv_bringup.recorder', 'reference': 'hsv_reference.node',
                 'eso': 'hsv_eso.node', 'controller': 'hsv_controller.node',
@@ -110,10 +125,6 @@ def params_file(nodes: dict[str, Any], run_dir: Path) -> Path:
     return path
 
 
-class Interrupted(Exception):
-    pass
-
-
 def _node_target(role: str, params: Path):
     """What a forked child runs: the node's process main with the run's parameter file."""
     import importlib
@@ -169,51 +180,58 @@ class GraphRun:
             print(f'hsv-run: {text}', file=sys.stderr, flush=True)
 
     def run(self, restore_signals: bool = True) -> int:
-        """Start, watch, stop, report. The command-line entry leaves SIGINT/SIGTERM ignored
-        once stopping began (``restore_signals`` False): a late Ctrl-C or a supervisor's
-        SIGINT reaching the exiting process must not turn exit code 130 into a traceback."""
+        """Start, watch, stop, report. A stop signal only sets a flag from the start
+        (:mod:`hsv_msgs_py.stop_signals`): before the first node is started it raises
+        :class:`~hsv_msgs_py.stop_signals.Interrupted` to the caller (nothing to stop);
+        afterwards all nodes are stopped and the run ends with 130. The command-line entry
+        keeps the flag handler afterwards (``restore_signals`` False): a late Ctrl-C or a
+        supervisor's SIGINT reaching the exiting process must not turn its exit code into a
+        traceback."""
+        old = stop_signals.defer()
+        try:
+            roles = [r for r in START_ORDER if r in self.nodes]
+            targets = {r: _node_target(r, self.params) for r in roles}   # imports rclpy, nodes
+            stop_signals.check()
+            warm_kernels(self.nodes)
+            stop_signals.check()
+            return self.run_nodes(roles, targets)
+        finally:
+            if restore_signals:
+                stop_signals.restore(old)
+
+    def run_nodes(self, roles: list[str], targets: dict[str, Any]) -> int:
         from hsv_msgs_py.supervisor import Supervisor
 
-        roles = [r for r in START_ORDER if r in self.nodes]
-        targets = {r: _node_target(r, self.params) for r in roles}   # imports rclpy, nodes
-        warm_kernels(self.nodes)
-
-        def on_signal(signum: int, _frame: Any) -> None:
-            raise Interrupted(signal.Signals(signum).name)
-
-        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         sup = Supervisor(self.domain_id, log_dir=self.run_dir / 'logs')
         (self.run_dir / 'logs').mkdir(exist_ok=True)
         code = 1
         try:
-            try:
-                for role in roles:
-                    sup.start_forked(role, targets[role])
-                self.say(f'{len(roles)} nodes in ROS domain {self.domain_id} '
-                         f'({", ".join(roles)}); logs in {self.run_dir / "logs"}')
-                if self.controller == 'none':
-                    self.say(f'waiting for your controller (role "controller") in ROS domain '
-                             f'{self.domain_id}: start it with ROS_DOMAIN_ID={self.domain_id} '
-                             'and scripts/ros_env.sh sourced (see README)', always=True)
-                code = self.watch(sup)
-            except Interrupted as exc:
-                self.say(f'{exc}: stopping all nodes', always=True)
-                code = 130
-            finally:
-                ignore_stop_signals()    # stopping escalates by itself; a second Ctrl-C must
-                sup.shutdown(*STOP_WAIT_S)   # not interrupt it or the results below
-                self.log_problems(sup)
-                sup.close()
-            return self.finish(code)     # still ignoring: the report is part of stopping
+            for role in roles:
+                stop_signals.check()      # between two starts, never half-way through one
+                sup.start_forked(role, targets[role])
+            self.say(f'{len(roles)} nodes in ROS domain {self.domain_id} '
+                     f'({", ".join(roles)}); logs in {self.run_dir / "logs"}')
+            if self.controller == 'none':
+                self.say(f'waiting for your controller (role "controller") in ROS domain '
+                         f'{self.domain_id}: start it with ROS_DOMAIN_ID={self.domain_id} '
+                         'and scripts/ros_env.sh sourced (see README)', always=True)
+            code = self.watch(sup)
+        except stop_signals.Interrupted as exc:
+            if not sup.processes:
+                raise                     # no node yet: the caller's path, nothing to stop
+            self.say(f'interrupted ({exc.signame}): stopping all nodes', always=True)
+            code = EXIT_INTERRUPTED
         finally:
-            for s, h in old.items():
-                if restore_signals:
-                    signal.signal(s, h)
+            sup.shutdown(*STOP_WAIT_S)    # escalates by itself; a second Ctrl-C only sets the
+            self.log_problems(sup)        # flag again, so it cannot interrupt this or the report
+            sup.close()
+        return self.finish(code)
 
     def watch(self, sup: Any) -> int:
         recorder = sup.processes['recorder']
         seen = 0
         while True:
+            stop_signals.check()
             rc = recorder.returncode
             if rc is not None:
                 recorder.finish()          # read its last status lines too
@@ -298,6 +316,8 @@ class GraphRun:
         from hsv_bringup.results import report
 
         bag = self.run_dir / 'bag'
+        if code == EXIT_INTERRUPTED and not bag.exists():
+            return code                   # the caller removes the run directory and says so
         state = bag_state(bag)
         if code != 0 or state['error']:
             self.say(state['text'], always=True)
@@ -423,29 +443,61 @@ def options_of(args: argparse.Namespace, scenario: Scenario) -> GraphOptions:
 
 
 def main(argv: list[str] | None = None) -> int:
+    stop_signals.defer()                  # (again, for a caller that imported this module)
     args = build_run_parser().parse_args(argv)
+    run_dir: Path | None = None
+    existed = False
     try:
-        if args.controller not in CONTROLLERS:
-            raise ConfigError(f'--controller {args.controller!r} is not allowed: allowed '
-                              + ', '.join(CONTROLLERS))
-        scenario = load_scenario(args.scenario, overrides(args))
-        opts = options_of(args, scenario)
-        domain = choose_domain(args.domain_id)
-        run_dir = run_dir_path(args.out, scenario.name, args.controller, 'graph')
-        nodes = node_parameters(scenario, args.controller, run_dir, opts)   # every check first
-        create_run_dir(run_dir)
-    except (ConfigError, RunDirError, ValueError, OSError) as exc:
-        print(f'hsv-run: error: {exc}', file=sys.stderr)
-        return 2
-    write_run_files(run_dir, scenario)
-    code = GraphRun(scenario, args.controller, run_dir, domain, opts, nodes).run(
-        restore_signals=False)
+        try:
+            if args.controller not in CONTROLLERS:
+                raise ConfigError(f'--controller {args.controller!r} is not allowed: allowed '
+                                  + ', '.join(CONTROLLERS))
+            scenario = load_scenario(args.scenario, overrides(args))
+            opts = options_of(args, scenario)
+            domain = choose_domain(args.domain_id)
+            path = run_dir_path(args.out, scenario.name, args.controller, 'graph')
+            stop_signals.check()
+            nodes = node_parameters(scenario, args.controller, path, opts)   # every check first
+            stop_signals.check()          # the last instant at which nothing was written
+            existed = path.exists()
+            run_dir = create_run_dir(path)
+        except (ConfigError, RunDirError, ValueError, OSError) as exc:
+            print(f'hsv-run: error: {exc}', file=sys.stderr)
+            return 2
+        write_run_files(run_dir, scenario)
+        code = GraphRun(scenario, args.controller, run_dir, domain, opts, nodes).run(
+            restore_signals=False)
+    except stop_signals.Interrupted as exc:
+        print(f'hsv-run: interrupted ({exc.signame}) before the nodes started: '
+              + ('no run directory was written' if run_dir is None else
+                 discard_run_dir(run_dir, existed)), file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if code == EXIT_INTERRUPTED and not (run_dir / 'bag').exists():
+        print('hsv-run: no bag was written (the recorder had not opened it): '
+              + discard_run_dir(run_dir, existed), file=sys.stderr)
     if code == 0 and args.plot:
         from hsv_bringup.figures import plot_run_dir
         for path in plot_run_dir(run_dir):
             print(f'hsv-run: figure {path}', file=sys.stderr)
     return code
 
+
+def discard_run_dir(run_dir: Path, existed: bool) -> str:
+    """Remove what a run interrupted before its bag existed wrote: ``run_dir`` itself, or its
+    contents if it was an empty ``--out`` given by the user (it stays, empty). Returns what is
+    left, for the one line that reports the interruption."""
+    try:
+        if not existed:
+            shutil.rmtree(run_dir)
+        else:
+            for entry in run_dir.iterdir():
+                if entry.is_dir() and not entry.is_symlink():
+                    shutil.rmtree(entry)
+                else:
+                    entry.unlink()
+    except OSError as exc:
+        return f'{run_dir} could not be removed ({exc.strerror}): its files are not a run'
+    return f'{run_dir} is empty, as it was' if existed else 'no run directory was kept'
 
 
 def cli() -> None:

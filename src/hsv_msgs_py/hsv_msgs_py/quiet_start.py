@@ -1,13 +1,7 @@
-"""Imported first by a node started as a program: a Ctrl-C (or SIGTERM) that arrives while the
-process is still importing and building its node ends it quietly with exit code 0 instead of a
-KeyboardInterrupt traceback. rclpy installs its own handling when the node starts."""
-import os
-import signal
+"""Imported first by a node started as a program: from here on a Ctrl-C (or SIGTERM) only sets
+the flag of :mod:`hsv_msgs_py.stop_signals`, so one that arrives while the process is still
+importing ends it quietly (exit code 0, no ``KeyboardInterrupt`` traceback) once
+:func:`hsv_msgs_py.rosnode.run_node` starts, before ROS does."""
+from hsv_msgs_py import stop_signals
 
-
-def _quiet(_signum, _frame):
-    os._exit(0)
-
-
-signal.signal(signal.SIGINT, _quiet)
-signal.signal(signal.SIGTERM, _quiet)
+stop_signals.defer()

@@ -13,7 +13,7 @@ Exit codes of the product's processes: one table, in :mod:`hsv_msgs_py.status`.
 from __future__ import annotations
 
 import dataclasses
-import signal
+import faulthandler
 import sys
 import time
 import typing
@@ -26,7 +26,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from hsv_msgs_py import config as C
-from hsv_msgs_py import status
+from hsv_msgs_py import status, stop_signals
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.rosenv import ignore_stop_signals
 from hsv_msgs_py.status import (  # noqa: F401
@@ -37,6 +37,10 @@ from hsv_msgs_py.status import (  # noqa: F401
     EXIT_OK,
     EXIT_WATCHDOG,
 )
+
+SPIN_PERIOD_S = 0.1   # longest wait of the spin loop for an event: bounds how late a stop is seen
+STOP_STALL_DUMP_S = 6.0   # a stop still running this long (past the supervisor's SIGINT wait, before
+                          # its SIGKILL) dumps its threads' stacks to the log
 
 
 class NodeFailure(RuntimeError):
@@ -237,11 +241,6 @@ class HsvNode(Node):
                 self.fail(str(exc), exc.code)
             except (T.LoopDataError, ValueError) as exc:
                 self.fail(str(exc), EXIT_LOOP)
-            except Exception:
-                if self.context.ok():
-                    raise
-                # Ctrl-C shut the context down while this callback ran: its publish fails
-                # ("publisher's context is invalid"). That is the external shutdown.
         return wrapped
 
     def poll(self) -> None:
@@ -293,66 +292,55 @@ def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
              name: str = 'node') -> int:
     """The Jazzy main: init, spin an EventsExecutor, clean exit on Ctrl-C / SIGTERM.
 
-    The executor is driven with ``spin_once`` so that SIGINT/SIGTERM, :attr:`HsvNode.failure`
-    and :attr:`HsvNode.finished` are seen between events (``EventsExecutor.spin()`` does not
-    return on a signal in this rclpy). Returns the exit code: 0 on a clean external shutdown
-    or when the node finished, the failure's code (one-line error on stderr) otherwise.
+    Stopping happens in one order, on this thread: a stop signal only sets a flag
+    (:mod:`hsv_msgs_py.stop_signals`; rclpy's own handlers are not installed, they would shut
+    the context down from another thread while a callback still publishes on it), the spin loop
+    sees it between events, then the node closes (a recorder its bag) and logs its last line
+    while ROS still runs, then the node and its publishers are destroyed, then the context is
+    shut down. The executor is driven with ``spin_once`` so that the flag,
+    :attr:`HsvNode.failure` and :attr:`HsvNode.finished` are seen between events. Returns the
+    exit code: 0 on a stop signal or when the node finished, the failure's code (one-line error
+    on stderr) otherwise.
     """
     from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    # ROS starts and the node is built with SIGINT/SIGTERM held, in this thread and in every
-    # thread rclpy and the middleware start meanwhile (they inherit the mask): a Ctrl-C during
-    # construction (a recorder creating its bag) is handled once the node exists and can be
-    # closed, never half-way. Holding it in this thread alone is not enough: the kernel would
-    # hand the signal to a middleware thread, whose rclpy handler interrupts the main thread.
-    stop = {signal.SIGINT, signal.SIGTERM}
-    signal.pthread_sigmask(signal.SIG_BLOCK, stop)
+    # From here on SIGINT/SIGTERM set a flag (in whichever thread the kernel delivers them):
+    # one arriving while ROS starts or the node is built (a recorder creating its bag) is
+    # handled once the node exists and can be closed, never half-way.
+    stop_signals.defer()
+    if stop_signals.received():
+        ignore_stop_signals()
+        return EXIT_OK                 # stopped before ROS started: nothing to close
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:   # e.g. RCLError: a --params-file that does not parse
+        ignore_stop_signals()
         print(f'{_node_name(args, name)}: error: could not start ROS: {_first_line(exc)}',
               file=sys.stderr, flush=True)
         return EXIT_CONFIG
     node = None
+    executor = None
     failure: NodeFailure | None = None
     try:
-        try:
-            node = factory()
-        finally:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, stop)
+        node = factory()
         name = node.get_name()
         node.get_logger().info('started')
         executor = EventsExecutor()
         executor.add_node(node)
-        while rclpy.ok() and node.failure is None and not node.finished:
-            try:
-                executor.spin_once(timeout_sec=0.1)
-            except RuntimeError:
-                # A SIGINT shuts the context down under the executor; an event it was
-                # dispatching then fails in pybind11 ("Unable to convert call argument").
-                # That is the external shutdown, not a failure; anything else is raised.
-                if rclpy.ok():
-                    raise
-                break
+        while (rclpy.ok() and stop_signals.received() is None and node.failure is None
+               and not node.finished):
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
             node.poll()
         failure = node.failure
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:   # rclpy.shutdown() called by a callback
         pass
     except NodeFailure as exc:
         failure = exc
     except (C.ConfigError, ValueError) as exc:   # building the node's core from its config
         failure = NodeFailure(_first_line(exc), EXIT_CONFIG)
     finally:
-        # Stopping now: a further Ctrl-C / SIGTERM must not interrupt the error message or
-        # closing (a bag being written is only readable once close() has finished).
-        ignore_stop_signals()
-        if node is not None:
-            node.get_logger().info('stopping: ' + ('failed' if node.failure else
-                                                   'finished' if node.finished else
-                                                   'shut down'))
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        _stop(node, executor)
     if failure is None:
         return EXIT_OK
     if node is None:
@@ -361,6 +349,34 @@ def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
     status.report('failed', reason=str(failure), code=failure.code)
     return failure.code
 
+
+def _stop(node: HsvNode | None, executor: Any) -> None:
+    """Close the node, then destroy it, then shut ROS down: no callback runs and nothing logs
+    through ROS once its context is gone. Stop signals are ignored from here on: stopping is
+    under way, and a node run as a program (``python -m``) then exits 0 even when a
+    supervisor's SIGINT reaches it during the interpreter's teardown (which puts Python-level
+    handlers back to the default, fatal action)."""
+    ignore_stop_signals()
+    # A stop that stalls (seen once under full CPU load: the process outlived the supervisor's
+    # SIGINT and SIGTERM waits) prints every thread's stack to the log, so the stall names its
+    # place; cancelled once ROS is shut down.
+    faulthandler.dump_traceback_later(STOP_STALL_DUMP_S)
+    try:
+        if node is not None:
+            why = stop_signals.received()
+            node.get_logger().info('stopping: ' + ('failed' if node.failure else
+                                                   'finished' if node.finished else
+                                                   why or 'shut down'))
+            node.close()
+    finally:
+        try:
+            if executor is not None:
+                executor.shutdown(timeout_sec=0)
+            if node is not None:
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
+            faulthandler.cancel_dump_traceback_later()
 
 
 def _node_name(args: Sequence[str] | None, default: str) -> str:

@@ -84,6 +84,16 @@ def _pdeathsig() -> None:
     _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)     # children stop if the supervisor dies
 
 
+def _exec_child() -> None:
+    """``preexec_fn`` of a started program: SIGTERM if the supervisor dies, and SIGINT/SIGTERM
+    at their defaults, unblocked (a supervisor started as a background job inherits SIGINT
+    ignored, which a program would keep across exec and then never stop on SIGINT)."""
+    _pdeathsig()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
+
+
 class ManagedProcess:
     """A child process in its own session, its output and status captured."""
 
@@ -334,7 +344,7 @@ class Supervisor:
         proc._popen = subprocess.Popen(
             list(argv), env=environ, cwd=cwd or self.cwd, stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
-            pass_fds=(status_w,), preexec_fn=_pdeathsig)
+            pass_fds=(status_w,), preexec_fn=_exec_child)
         os.close(status_w)
         proc.pid = proc._popen.pid
         out_fd = os.dup(proc._popen.stdout.fileno())
@@ -366,6 +376,7 @@ class Supervisor:
                 _prctl(_PR_SET_NAME, f'hsv-{name}'[:15].encode())
                 signal.signal(signal.SIGINT, signal.default_int_handler)
                 signal.signal(signal.SIGTERM, signal.SIG_DFL)
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
                 for fd in self._own_fds:                # other children's pipe ends
                     try:
                         os.close(fd)
