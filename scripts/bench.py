@@ -18,7 +18,6 @@ machines are shared and noisy); every ratio is of two figures of this run. Secti
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import re
@@ -367,7 +366,8 @@ def pacing_section(n: int) -> None:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    from hsv_msgs_py.status import ArgumentParser
+    ap = ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--repeat', type=int, default=REPEAT, help='repeats of each figure (3)')
     ap.add_argument('--only', default='', help='comma-separated sections: loop,campaign,dask,'
                     'graph (default all)')

@@ -260,7 +260,8 @@ def measure_rtt_us(n: int = 2000, executor: str = 'events', *, warmup: int = 200
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    from hsv_msgs_py.status import ArgumentParser
+    parser = ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('-n', type=int, default=2000, help='timed round trips')
     parser.add_argument('--warmup', type=int, default=200, help='untimed round trips first')
     parser.add_argument('--executor', choices=EXECUTORS, help=argparse.SUPPRESS)

@@ -274,7 +274,8 @@ def topic_or_error(bag: Bag, name: str) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    from hsv_msgs_py.status import ArgumentParser
+    ap = ArgumentParser(
         prog='hsv-inspect', description=__doc__.split('\n\n')[0],
         epilog='BAG: a bag directory, a run directory holding bag/, or the .mcap file. '
                'Exit codes: 0 ok, 2 bag or usage error (one line on stderr).')

@@ -11,15 +11,15 @@ recover or a usage error (one line on stderr).
 """
 from __future__ import annotations
 
-import argparse
 import sys
 
 from hsv_bag.rosbag2 import BagError, recover
 from hsv_msgs_py import topics as T
+from hsv_msgs_py.status import ArgumentParser
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog='hsv-bag-recover', description=__doc__.split('\n\n')[0])
+    ap = ArgumentParser(prog='hsv-bag-recover', description=__doc__.split('\n\n')[0])
     ap.add_argument('bag', metavar='BAG', help='bag directory, run directory or .mcap file')
     ap.add_argument('--out', default=None, metavar='NEW',
                     help='the recovered bag directory (default: BAG-recovered; must not exist)')

@@ -407,7 +407,8 @@ def play(loaded: LoadedBag, opts: ReplayOptions, domain_id: int) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    from hsv_msgs_py.status import ArgumentParser
+    ap = ArgumentParser(
         prog='hsv-replay', description=__doc__.split('\n\n')[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog='Options taking several topics (--topics, --exclude) must come after BAG. '

@@ -41,7 +41,8 @@ description's "GA"), one independent 2-D search per feature point, ``rng=seed``,
 ``updating='deferred'``, ``vectorized=True`` (a generation in one kernel call),
 ``polish=False`` (the cost has kinks where saturation starts, and a gradient polish would only
 spend evaluations), ``tol=0`` so every run uses exactly ``maxiter`` generations. Same seed, same
-budget, same model → same table bit for bit.
+budget, same model → same table bit for bit on one machine (another CPU's BLAS rounds scipy's
+expm differently, and near-tied selections of the last generations may then go the other way).
 
 Bounds kp ∈ [1, 400] 1/s², kd ∈ [1, 150] 1/s: with f̂ ≈ f the loop is s² + kd s + kp, so
 kp ≤ 400 means ωn ≤ 20 rad/s (four times the ESO bandwidth, beyond which the ωo = 5 observer
@@ -371,7 +372,8 @@ def _header(args: argparse.Namespace, cfg: TuningConfig, elapsed: float, date: s
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``hsv-tune-adrc --out PATH [--seed N] [--maxiter N] [--popsize N]``."""
-    parser = argparse.ArgumentParser(
+    from hsv_msgs_py.status import ArgumentParser
+    parser = ArgumentParser(
         prog='hsv-tune-adrc',
         description='Re-tune the ADRC kp, kd at the feature points on the winged-cone model '
                     '(differential evolution; cost in hsv_controller.tuning).')

@@ -9,15 +9,21 @@ object per line, never mixed with its log output. Without the variable (a node s
 Kinds used in this project: ``progress`` {t_s, messages, wall_s}, ``warning`` {text},
 ``complete`` {t_s, loop_wall_s, messages}, ``failed`` {reason, code}, ``bag`` {path, readable,
 t_last_s, messages, error}, ``ready`` {role}.
+
+Also the exit codes of every process (one table) and :class:`ArgumentParser`, the command-line
+parser of every command: a usage error is one line and exit code ``EXIT_CONFIG``.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import os
+import re
 from typing import Any
 
 __all__ = ['STATUS_FD_VAR', 'report', 'parse', 'EXIT_OK', 'EXIT_FAILED', 'EXIT_CONFIG',
-           'EXIT_LOOP', 'EXIT_WATCHDOG', 'EXIT_INTERRUPTED', 'exit_now']
+           'EXIT_LOOP', 'EXIT_WATCHDOG', 'EXIT_INTERRUPTED', 'exit_now', 'ArgumentParser',
+           'usage_error_line']
 
 # The exit codes of every process of the product (nodes, run.sh, the tools), one table:
 EXIT_OK = 0              # done, or a clean external shutdown (Ctrl-C of a node, SIGTERM)
@@ -77,3 +83,30 @@ def exit_now(code: int) -> None:
         except (OSError, ValueError):
             pass
     os._exit(code if isinstance(code, int) else 1)
+
+
+# -- the command line of every command --------------------------------------------------------
+# What argparse's type errors mean for a person ("invalid int value: 'abc'").
+_ALLOWED_OF_TYPE = {'int': 'a whole number', 'float': 'a number'}
+
+
+def usage_error_line(prog: str, message: str) -> str:
+    """``<prog>: error: <argparse's message> (<what is allowed>; see --help)``, one line:
+    the bad value as argparse names it, what a value of that type may be, and where the
+    options are listed."""
+    text = ' '.join(message.split())
+    hint = 'see --help'
+    m = re.search(r'invalid (\w+) value: ', text)
+    if m and m.group(1) in _ALLOWED_OF_TYPE:
+        hint = f'allowed {_ALLOWED_OF_TYPE[m.group(1)]}; {hint}'
+    return f'{prog}: error: {text} ({hint})'
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser with the product's rule for bad input: a bad option value, an unknown
+    option or a missing argument is one line on stderr (:func:`usage_error_line`, no usage
+    block) and exit code ``EXIT_CONFIG``, before anything is written; ``--help`` prints the
+    full help. Every command builds its parser from this class."""
+
+    def error(self, message: str):           # argparse: print the usage and message, exit 2
+        self.exit(EXIT_CONFIG, usage_error_line(self.prog, message) + '\n')

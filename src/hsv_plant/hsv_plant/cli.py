@@ -20,18 +20,11 @@ __all__ = ['main']
 _PROG = 'hsv-trim'
 
 
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):          # one line instead of usage + message
-        raise _UsageError(message)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=_PROG, description='Trim point and design schedule of the winged-cone '
-                                        'pitch-plane model (US Standard Atmosphere 1976).')
+    from hsv_msgs_py.status import ArgumentParser
+    p = ArgumentParser(prog=_PROG, description='Trim point and design schedule of the '
+                                               'winged-cone pitch-plane model (US Standard '
+                                               'Atmosphere 1976).')
     p.add_argument('--altitude-m', type=float, default=33528.0, help='geometric altitude [m]')
     p.add_argument('--speed-mps', type=float, default=4590.0, help='speed [m/s]')
     p.add_argument('--flight-path-deg', type=float, default=0.0, help='flight-path angle [deg]')
@@ -86,6 +79,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``hsv-trim``; returns the exit code (0 ok, 2 bad input)."""
     try:
         args = _parser().parse_args(argv)
+    except SystemExit as exc:          # --help (0), or a usage error printed on one line (2)
+        return exc.code
+    try:
         if args.schedule and not (math.isfinite(args.transition_s) and args.transition_s > 0):
             raise ValueError(f'--transition-s {args.transition_s!r} must be positive')
         from hsv_plant.linearize import linear_coefficients
@@ -107,7 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             profile = reentry_profile(tp.pitch_rad, args.transition_s)
             schedule = DesignSchedule(design, profile.params, earth=args.earth)
             _print_schedule(schedule, args.transition_s, sys.stdout)
-    except (_UsageError, ValueError) as exc:
+    except ValueError as exc:
         print(f'{_PROG}: error: ' + ' '.join(str(exc).split()), file=sys.stderr)  # one line
         return 2
     return 0

@@ -17,7 +17,10 @@ full. ``--rerun K`` turns run K into an ordinary run directory with a full bag (
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import shlex
+import shutil
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -27,7 +30,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hsv_msgs_py.config import ConfigError
+from hsv_msgs_py.config import ConfigError, parse_override
+from hsv_msgs_py.status import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from hsv_studies import table
 from hsv_studies.chunks import Plan, run_chunk
 
@@ -36,6 +40,14 @@ CHUNK_DIR = 'chunks'
 DEFAULT_CHUNK_RUNS = 100
 ENVELOPE_PERIOD_S = 0.5
 LAWS = ('backstepping', 'adrc')
+# The options that define the plan, and their defaults. The parser's defaults are None so that
+# --resume knows which of them were given (those must match campaign.yaml; the rest come from it).
+PLAN_DEFAULTS = {'scenario': 'disturbed', 'set': [], 'controller': 'backstepping,adrc',
+                 'runs': 1000, 'dispersion': 'paper', 'seed': 1}
+# Connecting to the Dask scheduler (its handshake included): long enough for a scheduler started
+# just before the campaign (about 2 s of start-up here) or across a cluster's network, short
+# enough that a wrong address is said soon (Dask's client default is 30 s).
+SCHEDULER_TIMEOUT_S = 5.0
 
 
 class CampaignError(ValueError):
@@ -150,52 +162,202 @@ class Progress:
 
 def run_embedded(plan: Plan, chunks: Iterable[list[int]], on_result: Callable[[dict], None],
                  threads: int | None = None) -> None:
+    """Every chunk in this process, one after the other. Ctrl-C is KeyboardInterrupt, also when
+    it lands while a compiled kernel calls back into Python (numba then raises SystemError
+    "returned a result with an exception set", caused by the KeyboardInterrupt)."""
     key = plan.key()
     for runs in chunks:
-        on_result(run_chunk(key, runs, threads))
+        try:
+            res = run_chunk(key, runs, threads)
+        except SystemError as exc:
+            if _caused_by_interrupt(exc):
+                raise KeyboardInterrupt from None
+            raise
+        on_result(res)
+
+
+def _caused_by_interrupt(exc: BaseException | None) -> bool:
+    while exc is not None:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def connect(scheduler: str) -> Any:
+    """A Dask client of the scheduler at ``scheduler`` (a context manager); CampaignError (one
+    line, what to check) when none answers within SCHEDULER_TIMEOUT_S."""
+    from distributed import Client
+    try:
+        return Client(scheduler, timeout=f'{SCHEDULER_TIMEOUT_S:g}s')
+    except (OSError, ValueError) as exc:          # refused, timed out, no such host
+        reason = ' '.join(str(exc).split()) or type(exc).__name__
+        raise CampaignError(
+            f'--scheduler {scheduler}: no Dask scheduler answered within '
+            f'{SCHEDULER_TIMEOUT_S:g} s ({reason}): check the address and that a scheduler is '
+            'running there (dask scheduler --host HOST --port PORT, docs/campaigns.md)') from None
 
 
 def run_dask(plan: Plan, chunks: list[list[int]], on_result: Callable[[dict], None],
-             scheduler: str, threads: int | None = 1) -> None:
-    """Every chunk as a task on an existing Dask cluster; results saved as they complete. A
-    worker lost mid-task is rescheduled by Dask (the task is pure: same result anywhere)."""
-    from distributed import Client, as_completed
+             client: Any, threads: int | None = 1) -> None:
+    """Every chunk as a task on the cluster of ``client`` (:func:`connect`); results saved as
+    they complete. A worker lost mid-task is rescheduled by Dask (the task is pure: same
+    result anywhere)."""
+    from distributed import as_completed
 
     key = plan.key()
-    with Client(scheduler, timeout='10s') as client:
-        futures = [client.submit(run_chunk, key, runs, threads, pure=False) for runs in chunks]
-        try:
-            for fut in as_completed(futures):
-                on_result(fut.result())
-        finally:
-            client.cancel(futures)
+    futures = [client.submit(run_chunk, key, runs, threads, pure=False) for runs in chunks]
+    try:
+        for fut in as_completed(futures):
+            on_result(fut.result())
+    finally:
+        client.cancel(futures)
 
 
 # -- a campaign, start to end -----------------------------------------------------------------
-def prepare_out(out: Path, plan: Plan, resume: bool) -> set[int]:
-    """Create ``out`` (new or empty) or, with resume, check it holds the same plan; returns
-    the runs already done."""
-    if resume:
-        stored = load_plan(out)
-        if stored.key() != plan.key():
-            diff = [k for k, v in plan.to_mapping().items() if stored.to_mapping().get(k) != v]
-            raise CampaignError(f'--resume: {out} holds a different campaign ({", ".join(diff)} '
-                                'differ); give the same options, or a new --out')
-        return done_runs(out)
+def _controllers(text: str) -> list[str]:
+    return [c.strip() for c in text.split(',') if c.strip()]
+
+
+def plan_of_args(args: argparse.Namespace) -> Plan:
+    """The plan of a new campaign: the plan options given, the others at their defaults."""
+    o = {k: d if getattr(args, k) is None else getattr(args, k) for k, d in PLAN_DEFAULTS.items()}
+    return make_plan(o['scenario'], o['set'], _controllers(o['controller']), o['runs'],
+                     o['dispersion'], o['seed'])
+
+
+def _flat(data: Any, prefix: str = '') -> dict[str, Any]:
+    """A scenario mapping as {dotted key: value} (the keys of --set)."""
+    if not isinstance(data, dict):
+        return {prefix: data}
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        out.update(_flat(v, f'{prefix}.{k}' if prefix else str(k)))
+    return out
+
+
+def _under(key: str, prefix: str) -> bool:
+    return key == prefix or key.startswith(prefix + '.')
+
+
+def _shown(flat: dict[str, Any], key: str) -> str:
+    return f'{key} = {flat[key]!r}' if key in flat else f'{key} not set'
+
+
+def _scenario_difference(stored: Plan, args: argparse.Namespace) -> tuple[str, str] | None:
+    """(given, the plan's) at the first scenario key where --scenario and --set, as given with
+    --resume, differ from the plan; None when they agree. Without --scenario the --set values
+    are compared with the plan's scenario."""
+    from hsv_bringup.scenario import scenario_mapping
+
+    have, sets = _flat(stored.scenario), args.set or []
+    if args.scenario is not None:
+        want = _flat(scenario_mapping(args.scenario, sets)[0])
+    else:
+        want = dict(have)
+        for text in sets:
+            key, value = parse_override(text)
+            want = {k: v for k, v in want.items() if not _under(k, key)}
+            want.update(_flat(value, key))
+    for key in dict.fromkeys([*have, *want]):
+        if (key in have, have.get(key)) != (key in want, want.get(key)):
+            option = next((t for t in sets if _under(key, t.partition('=')[0].strip())), None)
+            if option is not None:
+                return f'--set {option}', _shown(have, key)
+            return (f'--scenario {args.scenario} ({_shown(want, key)})',
+                    f'{_shown(have, key)} (--scenario {stored.scenario_source})')
+    return None
+
+
+def check_resume(stored: Plan, args: argparse.Namespace, out: Path) -> None:
+    """``--resume`` continues the plan in ``out`` (campaign.yaml): a plan option given with it
+    must equal the plan's, else CampaignError naming that option with both values."""
+    from hsv_bringup.scenario import Scenario
+    from hsv_studies.dispersion import load_dispersion
+
+    found = None
+    if args.runs is not None and args.runs != stored.runs:
+        found = f'--runs {args.runs}', f'--runs {stored.runs}'
+    elif args.seed is not None and args.seed != stored.seed:
+        found = f'--seed {args.seed}', f'--seed {stored.seed}'
+    elif (args.controller is not None
+          and tuple(_controllers(args.controller)) != stored.controllers):
+        found = f'--controller {args.controller}', f'--controller {",".join(stored.controllers)}'
+    elif (args.dispersion is not None
+          and load_dispersion(args.dispersion, Scenario).to_mapping() != stored.dispersion):
+        found = (f'--dispersion {args.dispersion}',
+                 f'the dispersion {stored.dispersion.get("name", "custom")!r}')
+    elif args.scenario is not None or args.set:
+        found = _scenario_difference(stored, args)
+    if found:
+        given, have = found
+        raise CampaignError(f'--resume: {given} differs from the campaign in {out}, which has '
+                            f'{have}: leave {given.split()[0]} out to continue it, or give a '
+                            'new --out')
+
+
+def open_campaign(args: argparse.Namespace) -> tuple[Plan, Path, set[int]]:
+    """The plan, the directory and the runs done, from the options; checks only (nothing is
+    written): a new campaign's ``--out`` must be new or empty, a resumed one must hold a plan
+    that the options given agree with (:func:`check_resume`)."""
+    if args.resume:
+        out = Path(args.out)
+        plan = load_plan(out)
+        check_resume(plan, args, out)
+        return plan, out, done_runs(out)
+    plan = plan_of_args(args)
+    out = Path(args.out or f'campaigns/{time.strftime("%Y%m%d-%H%M%S")}_'
+                           f'{plan.base.name}_{plan.parsed.name}')
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise CampaignError(f'--out {out} exists and is not empty: give a new directory, or '
                             '--resume to continue the campaign there')
+    return plan, out, set()
+
+
+def _first_missing(path: Path) -> Path | None:
+    """The topmost directory that creating ``path`` would create (None: it exists)."""
+    if path.exists():
+        return None
+    while not path.parent.exists():
+        path = path.parent
+    return path
+
+
+def create_out(out: Path, plan: Plan) -> None:
+    """The new campaign's directory: the plan and ``chunks/``. A failure or Ctrl-C on the way
+    removes what it made (an empty ``--out`` is left empty): nothing is left half made."""
+    top = _first_missing(out)
     try:
         (out / CHUNK_DIR).mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CampaignError(f'cannot create --out {out}: {exc.strerror}') from None
-    save_plan(plan, out)
-    return set()
+        save_plan(plan, out)
+    except BaseException as exc:
+        if top is not None:
+            shutil.rmtree(top, ignore_errors=True)
+        else:
+            shutil.rmtree(out / CHUNK_DIR, ignore_errors=True)
+            (out / PLAN_FILE).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise CampaignError(f'cannot create --out {out}: {exc.strerror or exc}') from None
+        raise
 
 
-def execute(plan: Plan, out: Path, done: set[int], args: argparse.Namespace) -> float:
-    """Run what is missing; returns the wall time. KeyboardInterrupt propagates (the chunks
-    finished so far are on disk)."""
+def resume_command(out: Path, args: argparse.Namespace) -> str:
+    """What continues this campaign: the plan is in campaign.yaml; the options that shape
+    the rest (the executor, the worst-case search, figures) are repeated."""
+    cmd = ['scripts/campaign.sh', '--resume', '--out', str(out)]
+    if args.scheduler:
+        cmd += ['--scheduler', args.scheduler]
+    if args.worst_case:
+        cmd += ['--worst-case', '--generations', str(args.generations)]
+    if args.no_figures:
+        cmd.append('--no-figures')
+    return shlex.join(cmd)
+
+
+def execute(plan: Plan, out: Path, done: set[int], args: argparse.Namespace,
+            client: Any = None) -> float:
+    """Run what is missing, on the Dask cluster of ``client`` or in this process; returns the
+    wall time. KeyboardInterrupt propagates (the chunks finished so far are on disk)."""
     todo = [k for k in range(plan.runs) if k not in done]
     chunks = split(todo, args.chunk_runs)
     progress = Progress(plan.runs, len(done), len(plan.controllers), args.quiet)
@@ -205,8 +367,8 @@ def execute(plan: Plan, out: Path, done: set[int], args: argparse.Namespace) -> 
         save_chunk(out, res)
         progress.update(len(res['runs']))
     try:
-        if args.scheduler:
-            run_dask(plan, chunks, on_result, args.scheduler, args.threads or 1)
+        if client is not None:
+            run_dask(plan, chunks, on_result, client, args.threads or 1)
         else:
             run_embedded(plan, chunks, on_result, args.threads)
     finally:
@@ -266,15 +428,23 @@ def rerun(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog='hsv-campaign', description=__doc__.split('\n\n')[0])
-    ap.add_argument('--scenario', default='disturbed', help='shipped name or YAML path')
-    ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+    from hsv_msgs_py.status import ArgumentParser
+    ap = ArgumentParser(prog='hsv-campaign', description=__doc__.split('\n\n')[0],
+                        epilog='With --resume the plan (--scenario, --set, --controller, '
+                               '--runs, --dispersion, --seed) is the one in --out; any of '
+                               'them given must equal it.')
+    # Plan options: default None (PLAN_DEFAULTS), so --resume sees which were given.
+    ap.add_argument('--scenario', default=None,
+                    help='shipped name or YAML path (default disturbed)')
+    ap.add_argument('--set', action='append', default=None, metavar='KEY=VALUE',
                     help='override a base-scenario value (repeatable)')
-    ap.add_argument('--controller', default='backstepping,adrc',
-                    help='comma-separated laws, all flown on the same draws')
-    ap.add_argument('--runs', type=int, default=1000, help='number of draws (default 1000)')
-    ap.add_argument('--dispersion', default='paper', help='paper | wide | a YAML path')
-    ap.add_argument('--seed', type=int, default=1, help='campaign seed (default 1)')
+    ap.add_argument('--controller', default=None,
+                    help='comma-separated laws, all flown on the same draws (default '
+                         'backstepping,adrc)')
+    ap.add_argument('--runs', type=int, default=None, help='number of draws (default 1000)')
+    ap.add_argument('--dispersion', default=None,
+                    help='paper | wide | a YAML path (default paper)')
+    ap.add_argument('--seed', type=int, default=None, help='campaign seed (default 1)')
     ap.add_argument('--out', default=None, metavar='DIR', help='campaign directory (new)')
     ap.add_argument('--chunk-runs', type=int, default=DEFAULT_CHUNK_RUNS, metavar='N',
                     help=f'draws per chunk (default {DEFAULT_CHUNK_RUNS})')
@@ -310,36 +480,50 @@ def _check_args(args: argparse.Namespace) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command; returns its exit code. Every check, the scheduler's connection included,
+    comes before anything is written: a campaign that cannot start leaves no directory."""
     args = build_parser().parse_args(argv)
     try:
         _check_args(args)
         if args.rerun is not None:
             return rerun(args)
-        controllers = [c.strip() for c in args.controller.split(',') if c.strip()]
-        plan = make_plan(args.scenario, args.set, controllers, args.runs, args.dispersion,
-                         args.seed)
-        out = Path(args.out or f'campaigns/{time.strftime("%Y%m%d-%H%M%S")}_'
-                               f'{plan.base.name}_{plan.parsed.name}')
-        done = prepare_out(out, plan, args.resume)
     except (ConfigError, CampaignError, ValueError, OSError) as exc:
         print(f'hsv-campaign: error: {exc}', file=sys.stderr)
-        return 2
-    try:
-        wall = execute(plan, out, done, args)
-    except KeyboardInterrupt:
-        kept = len(done_runs(out))
-        print(f'hsv-campaign: interrupted: {kept} of {plan.runs} runs kept in {out / CHUNK_DIR};'
-              f' continue with: scripts/campaign.sh --resume --out {out} (same options)',
-              file=sys.stderr)
-        return 130
-    except OSError as exc:
-        print(f'hsv-campaign: error: {exc}', file=sys.stderr)
-        return 1
+        return EXIT_CONFIG
+    with contextlib.ExitStack() as stack:
+        try:
+            plan, out, done = open_campaign(args)
+            client = stack.enter_context(connect(args.scheduler)) if args.scheduler else None
+            if not args.resume:
+                create_out(out, plan)
+        except (ConfigError, CampaignError, ValueError, OSError) as exc:
+            print(f'hsv-campaign: error: {exc}', file=sys.stderr)
+            return EXIT_CONFIG
+        except (KeyboardInterrupt, SystemError) as exc:     # SystemError: see run_embedded
+            if not _caused_by_interrupt(exc):
+                raise
+            print('hsv-campaign: interrupted before the first run: nothing written',
+                  file=sys.stderr)
+            return EXIT_INTERRUPTED
+        try:
+            wall = execute(plan, out, done, args, client)
+        except KeyboardInterrupt:
+            print(f'hsv-campaign: interrupted: {_kept(plan, out)}; continue with: '
+                  f'{resume_command(out, args)}', file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except OSError as exc:
+            print(f'hsv-campaign: error: {exc}; {_kept(plan, out)}; continue with: '
+                  f'{resume_command(out, args)}', file=sys.stderr)
+            return EXIT_FAILED
     text = finish(plan, out, wall, args)
     if not args.quiet:
         print(text)
     print(f'hsv-campaign: wrote {out / "runs.csv"}, {out / "summary.md"}', file=sys.stderr)
-    return 0
+    return EXIT_OK
+
+
+def _kept(plan: Plan, out: Path) -> str:
+    return f'{len(done_runs(out))} of {plan.runs} runs kept in {out / CHUNK_DIR}'
 
 
 

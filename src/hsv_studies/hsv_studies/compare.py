@@ -256,7 +256,8 @@ def compare_runs(bag_paths: Sequence[Path | str], out_dir: Path | str,
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    from hsv_msgs_py.status import ArgumentParser
+    ap = ArgumentParser(
         prog='hsv-compare', description=__doc__.split('\n\n')[0],
         epilog='Exit codes: 0 ok, 2 a path is not a readable run bag (one line on stderr).')
     ap.add_argument('bags', nargs='+', metavar='BAG',

@@ -375,7 +375,8 @@ def replace_blocks(text: str, blocks: dict[str, str]) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog='reproduce', description=__doc__.split('\n\n')[0])
+    from hsv_msgs_py.status import ArgumentParser
+    ap = ArgumentParser(prog='reproduce', description=__doc__.split('\n\n')[0])
     ap.add_argument('--out-dir', default='docs', help='where results.md and figures/ go')
     ap.add_argument('--runs-dir', default='runs/reproduce', help='where the run bags go')
     ap.add_argument('--duration', type=float, default=None, help='shorten every run (tests)')

@@ -5,9 +5,10 @@
 * :func:`clopper_pearson`: the exact binomial two-sided interval of a rate (k failures in n
   runs): the Beta quantiles B(α/2; k, n−k+1) and B(1−α/2; k+1, n−k).
 * :func:`paired`: two laws on the same draws: d_i = a_i − b_i; the mean of d with its
-  Student-t interval, the median of d, the Wilcoxon signed-rank p-value (zero differences
-  dropped, the normal approximation with the tie correction: a campaign has hundreds of draws),
-  and the fraction of draws each law wins (lower value by more than ``tie_rel`` of the smaller
+  Student-t interval, the median of d, the two-sided Wilcoxon signed-rank p-value
+  (:func:`wilcoxon_p`: zero differences dropped; the exact null distribution where it applies,
+  else the normal approximation, as ``scipy.stats.wilcoxon``'s default ``method='auto'``), and
+  the fraction of draws each law wins (lower value by more than ``tie_rel`` of the smaller
   magnitude; else a tie).
 * :func:`spearman`: the rank correlation of each drawn parameter with a metric (which
   parameter drives the worst cases), with its t-distribution p-value.
@@ -60,16 +61,44 @@ def ranks(x: np.ndarray) -> np.ndarray:
     return out
 
 
+# Which null distribution wilcoxon_p uses, the rule of scipy.stats.wilcoxon(method='auto')
+# (scipy 1.17, the pinned version), n counting the zero differences too:
+WILCOXON_EXACT_MAX_N = 50         # no ties and no zeros: the exact distribution up to 50 pairs
+WILCOXON_ENUMERATED_MAX_N = 13    # ties or zeros: all 2^n sign flips enumerated up to 13 pairs
+
+
+def wilcoxon_method(d: np.ndarray) -> str:
+    """'exact', 'exact-conditional' (the signed ranks' own distribution, ties and zeros as they
+    are) or 'normal' (the approximation with the tie correction): what :func:`wilcoxon_p` uses
+    for the differences ``d``."""
+    n = len(d)
+    nonzero = np.abs(d[d != 0])
+    ties_or_zeros = len(nonzero) < n or len(np.unique(nonzero)) < len(nonzero)
+    if n <= WILCOXON_EXACT_MAX_N and not ties_or_zeros:
+        return 'exact'
+    if n <= WILCOXON_ENUMERATED_MAX_N:
+        return 'exact-conditional'
+    return 'normal'
+
+
 def wilcoxon_p(d: np.ndarray) -> float:
-    """Two-sided signed-rank p-value of the differences ``d`` (zeros dropped; normal
-    approximation with the tie correction)."""
+    """Two-sided signed-rank p-value of the differences ``d`` (zeros dropped, NaN if all are
+    zero), 2 min(P(W ≤ w), P(W ≥ w)) of the sum of positive ranks W, by :func:`wilcoxon_method`:
+    the exact or the exact conditional null distribution (:func:`signed_rank_counts`), else the
+    normal approximation with the tie correction, no continuity correction."""
     from scipy.special import ndtr
+    method = wilcoxon_method(d)
     d = d[d != 0]
     n = len(d)
     if n == 0:
         return math.nan
     r = ranks(np.abs(d))
     w = float(np.sum(r[d > 0]))
+    if method != 'normal':
+        counts = signed_rank_counts((2.0 * r).astype(np.int64))     # ranks are k/2: 2r is whole
+        w2 = int(round(2.0 * w))
+        tail = min(int(counts[:w2 + 1].sum()), int(counts[w2:].sum()))
+        return min(1.0, 2.0 * tail / 2.0 ** n)
     mean = n * (n + 1) / 4.0
     _, counts = np.unique(np.abs(d), return_counts=True)
     var = n * (n + 1) * (2 * n + 1) / 24.0 - float(np.sum(counts ** 3 - counts)) / 48.0
@@ -79,13 +108,24 @@ def wilcoxon_p(d: np.ndarray) -> float:
     return float(2.0 * ndtr(-abs(z)))
 
 
+def signed_rank_counts(weights: np.ndarray) -> np.ndarray:
+    """counts[s] = how many of the 2^n sign assignments of the integer ``weights`` have positive
+    weights summing to s: the null distribution of a signed-rank sum, exact in int64 for
+    n <= 62 (a subset-sum recursion, n steps over at most Σ weights + 1 sums)."""
+    counts = np.zeros(int(np.sum(weights)) + 1, dtype=np.int64)
+    counts[0] = 1
+    for w in weights.tolist():                  # every weight >= 1 (ranks start at 1)
+        counts[w:] = counts[w:] + counts[:-w]
+    return counts
+
+
 @dataclasses.dataclass(frozen=True)
 class Paired:
     n: int                      # draws where both values are finite
     mean_diff: float            # mean of a − b
     ci: tuple[float, float]     # CONFIDENCE interval of the mean difference (Student t)
     median_diff: float
-    wilcoxon_p: float           # two-sided signed-rank p-value (NaN: all differences zero)
+    wilcoxon_p: float           # two-sided signed-rank p-value (wilcoxon_p; NaN: all d zero)
     a_wins: float               # fraction of draws where a is lower (beyond the tie band)
     b_wins: float
     ties: float

@@ -108,7 +108,7 @@ def test_a_rerun_equals_its_row_exactly(small, tmp_path):
     assert campaign.main(['--rerun', '12', '--out', str(small)]) == 2
 
 
-def test_interrupted_campaign_resumes_to_the_same_table(small, tmp_path, monkeypatch):
+def test_interrupted_campaign_resumes_to_the_same_table(small, tmp_path, monkeypatch, capsys):
     out = tmp_path / 'r'
     real = campaign.save_chunk
     calls = []
@@ -120,14 +120,123 @@ def test_interrupted_campaign_resumes_to_the_same_table(small, tmp_path, monkeyp
             raise KeyboardInterrupt
     monkeypatch.setattr(campaign, 'save_chunk', interrupt_after_two)
     args = ['--runs', '12', '--set', SHORT[0], '--chunk-runs', '3', '--out', str(out)]
+    capsys.readouterr()
     assert _main(*args) == 130
     assert campaign.done_runs(out) == set(range(6))
     assert not (out / 'runs.csv').exists()
+    # The command it prints continues the campaign as it stands: the plan is in campaign.yaml.
+    said = capsys.readouterr().err.strip().splitlines()[-1]
+    assert said == (f'hsv-campaign: interrupted: 6 of 12 runs kept in {out / "chunks"}; '
+                    f'continue with: scripts/campaign.sh --resume --out {out} --no-figures')
     monkeypatch.setattr(campaign, 'save_chunk', real)
     assert _main(*args) == 2                       # not empty: never overwritten
     assert _main(*args[:-2], '--runs', '13', '--out', str(out), '--resume') == 2  # other plan
-    assert _main(*args, '--resume') == 0
+    assert campaign.done_runs(out) == set(range(6))
+    assert _main('--resume', '--out', str(out)) == 0
     assert (out / 'runs.csv').read_bytes() == (small / 'runs.csv').read_bytes()
+    assert _main(*args, '--resume') == 0           # the same options, given again: accepted
+    assert (out / 'runs.csv').read_bytes() == (small / 'runs.csv').read_bytes()
+
+
+def test_ctrl_c_inside_a_compiled_kernel_is_an_interrupt(tmp_path, monkeypatch, capsys):
+    # A SIGINT that lands while numba's compiled batch calls back into Python comes out of the
+    # dispatcher as SystemError("... returned a result with an exception set"), caused by the
+    # KeyboardInterrupt (seen with a real Ctrl-C; test/test_campaign_faults.py sends one).
+    def interrupted_in_numba(key, runs, threads=None):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError('CPUDispatcher(<function run_batch>) returned a result with an '
+                              'exception set') from exc
+    monkeypatch.setattr(campaign, 'run_chunk', interrupted_in_numba)
+    out = tmp_path / 'c'
+    capsys.readouterr()
+    assert _main('--runs', '3', '--set', SHORT[0], '--out', str(out)) == 130
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f'hsv-campaign: interrupted: 0 of 3 runs kept in {out / "chunks"}; continue with: '
+        f'scripts/campaign.sh --resume --out {out} --no-figures']
+
+
+@pytest.mark.parametrize('given,differs', [
+    (['--runs', '13'], '--runs 13 differs from the campaign in {out}, which has --runs 12: '
+                       'leave --runs out'),
+    (['--seed', '2'], '--seed 2 differs from the campaign in {out}, which has --seed 1'),
+    (['--controller', 'adrc'], '--controller adrc differs from the campaign in {out}, which has '
+                               '--controller backstepping,adrc'),
+    (['--dispersion', 'wide'], "--dispersion wide differs from the campaign in {out}, which has "
+                               "the dispersion 'paper'"),
+    (['--set', 'plant.mass_scale=1.3'], '--set plant.mass_scale=1.3 differs from the campaign '
+                                        'in {out}, which has plant.mass_scale = 1.2'),
+    (['--scenario', 'nominal', '--set', SHORT[0]],
+     "--scenario nominal (name = 'nominal') differs from the campaign in {out}, which has "
+     "name = 'disturbed' (--scenario disturbed)"),
+    (['--scenario', 'disturbed'], '--scenario disturbed (duration_s = 150.0) differs from the '
+                                  'campaign in {out}, which has duration_s = 4.0'),
+])
+def test_resume_names_the_one_option_that_differs_from_the_plan(small, given, differs, capsys):
+    before = (small / 'runs.csv').read_bytes(), sorted(small.rglob('*'))
+    capsys.readouterr()
+    assert _main('--resume', '--out', str(small), *given) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith('hsv-campaign: error: --resume: ' + differs.format(out=small)), line
+    assert ((small / 'runs.csv').read_bytes(), sorted(small.rglob('*'))) == before
+
+
+def test_options_given_with_resume_that_equal_the_plan_are_accepted(small):
+    plan = campaign.load_plan(small)
+    args = campaign.build_parser().parse_args(
+        ['--resume', '--out', str(small), '--scenario', 'disturbed', '--set', SHORT[0],
+         '--set', 'plant.mass_scale=1.2', '--controller', 'backstepping, adrc', '--runs', '12',
+         '--dispersion', 'paper', '--seed', '1'])
+    campaign.check_resume(plan, args, small)                 # raises if any differs
+
+
+class _Refusing:
+    """A loopback port that refuses connections: bound, never listening (nothing else can take
+    it meanwhile)."""
+
+    def __enter__(self):
+        import socket
+        self.sock = socket.socket()
+        self.sock.bind(('127.0.0.1', 0))
+        return f'tcp://127.0.0.1:{self.sock.getsockname()[1]}'
+
+    def __exit__(self, *exc):
+        self.sock.close()
+
+
+def test_an_unreachable_scheduler_is_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(campaign, 'SCHEDULER_TIMEOUT_S', 1.0)   # the test needs no 5 s wait
+    out = tmp_path / 'c'
+    with _Refusing() as address:
+        for _ in range(2):                          # and the same command again: the same error
+            capsys.readouterr()
+            assert _main('--runs', '3', '--set', SHORT[0], '--scheduler', address,
+                         '--out', str(out)) == 2
+            (line,) = capsys.readouterr().err.strip().splitlines()
+            assert line.startswith(f'hsv-campaign: error: --scheduler {address}: no Dask '
+                                   'scheduler answered within 1 s (')
+            assert 'check the address and that a scheduler is running there' in line
+            assert not out.exists()
+        (tmp_path / 'empty').mkdir()                # an empty --out stays empty
+        assert _main('--runs', '3', '--set', SHORT[0], '--scheduler', address,
+                     '--out', str(tmp_path / 'empty')) == 2
+        assert list((tmp_path / 'empty').iterdir()) == []
+
+
+def test_a_campaign_directory_that_cannot_be_written_is_removed(tmp_path, capsys, monkeypatch):
+    import errno
+
+    def full(plan, out):
+        (out / campaign.PLAN_FILE).write_text('parti')
+        raise OSError(errno.ENOSPC, 'No space left on device')
+    monkeypatch.setattr(campaign, 'save_plan', full)
+    out = tmp_path / 'new' / 'c'
+    capsys.readouterr()
+    assert _main('--runs', '3', '--set', SHORT[0], '--out', str(out)) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f'hsv-campaign: error: cannot create --out {out}: No space left on device']
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_chunk_pickles_and_reports_an_invalid_draw():
@@ -235,3 +344,43 @@ def test_statistics_equal_scipy_stats():
         lo, hi = stats.clopper_pearson(k, n)
         assert lo == pytest.approx(0.0 if k == 0 else S.beta.ppf(0.025, k, n - k + 1), rel=1e-10)
         assert hi == pytest.approx(1.0 if k == n else S.beta.ppf(0.975, k + 1, n - k), rel=1e-10)
+
+
+# Exact and exact-conditional p-values: we count the sign assignments in int64 and divide once
+# by 2^n, scipy sums its float pmf (dyadic values, a few roundings in the sum): 1e-12 is far
+# above that rounding and far below any difference of method (the normal approximation is off
+# by 0.09 to 0.7 relative in these cases and by a factor 4e5 in the all-one-sided one).
+WILCOXON_EXACT_REL_TOL = 1e-12
+# The normal approximation: the same formula in another order of operations.
+WILCOXON_NORMAL_REL_TOL = 1e-9
+
+
+def _wilcoxon_cases():
+    rng = np.random.default_rng(11)
+    return {
+        'n=50, every d < 0': (-0.01 - np.abs(rng.normal(size=50)), 'exact'),
+        'n=50': (rng.normal(0.3, 1.0, 50), 'exact'),
+        'n=51': (rng.normal(0.3, 1.0, 51), 'normal'),
+        'n=12, ties': (np.round(rng.normal(0.5, 1.0, 12)), 'exact-conditional'),
+        'n=10, zeros': (np.r_[0.0, 0.0, rng.normal(0.8, 1.0, 8)], 'exact-conditional'),
+        'n=14, ties': (np.r_[1.0, 1.0, rng.normal(0.2, 1.0, 12)], 'normal'),
+        'n=30, ties': (np.round(rng.normal(0.3, 1.0, 30), 1), 'normal'),
+    }
+
+
+@pytest.mark.parametrize('case', sorted(_wilcoxon_cases()))
+def test_wilcoxon_p_is_scipys_default_method(case):
+    """wilcoxon_p equals scipy.stats.wilcoxon with its defaults (method='auto': exact for n <= 50
+    without ties or zeros, all 2^n sign flips for n <= 13 with them, else the normal
+    approximation without continuity correction). 50 draws all won by one law: p = 2 / 2^50 =
+    1.8e-15 (the normal approximation said 7.6e-10)."""
+    from scipy import stats as S
+    d, method = _wilcoxon_cases()[case]
+    assert stats.wilcoxon_method(d) == method
+    tol = WILCOXON_NORMAL_REL_TOL if method == 'normal' else WILCOXON_EXACT_REL_TOL
+    assert stats.wilcoxon_p(d) == pytest.approx(S.wilcoxon(d).pvalue, rel=tol)
+    if case == 'n=50, every d < 0':
+        assert stats.wilcoxon_p(d) == pytest.approx(2.0 ** -49, rel=WILCOXON_EXACT_REL_TOL)
+        a = np.abs(d)                       # through paired(): a law that wins all 50 draws
+        assert stats.paired(a, a - d, tie_rel=0.0).wilcoxon_p == pytest.approx(
+            2.0 ** -49, rel=WILCOXON_EXACT_REL_TOL)
