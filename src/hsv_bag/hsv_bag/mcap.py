@@ -84,6 +84,13 @@ def record(op: int, body: bytes) -> bytes:
     return _REC.pack(op, len(body)) + body
 
 
+def seconds_text(t_ns: int) -> str:
+    """A log time [ns] as exact seconds for a person, trailing zeros dropped: 12990000000 ->
+    '12.99', 12000000000 -> '12'."""
+    sec, ns = divmod(int(t_ns), 1_000_000_000)
+    return f'{sec}.{ns:09d}'.rstrip('0').rstrip('.')
+
+
 @dataclasses.dataclass(frozen=True)
 class Schema:
     id: int
@@ -582,9 +589,24 @@ class McapReader:
             raise McapError(self._msg('summary CRC mismatch (the file\'s index was changed after '
                                       'it was written)'))
         self.contents = self._summary(summary)
+        self.chunks_in_file_order = sorted(self.contents.chunks,
+                                           key=lambda c: c.chunk_start_offset)
+        self._chunk_number = {c.chunk_start_offset: i + 1
+                              for i, c in enumerate(self.chunks_in_file_order)}
 
     def _msg(self, text: str) -> str:
-        return f'{self.path} {text}' + (f'; {self.hint}' if self.hint else '')
+        return self._hinted(f'{self.path} {text}')
+
+    def _hinted(self, text: str) -> str:
+        return text + (f'; {self.hint}' if self.hint else '')
+
+    def chunk_where(self, ci: ChunkIndex) -> str:
+        """The file and the chunk, as every error about a chunk names them: its number in file
+        order, the log-time range of its messages and its offset."""
+        return (f'{self.path}: chunk {self._chunk_number[ci.chunk_start_offset]} of '
+                f'{len(self.chunks_in_file_order)} (log time '
+                f'{seconds_text(ci.message_start_time)}-{seconds_text(ci.message_end_time)} s, '
+                f'at byte {ci.chunk_start_offset})')
 
     def _summary(self, summary: bytes) -> McapContents:
         schemas, channels, chunks, meta_index = {}, {}, [], []
@@ -634,29 +656,32 @@ class McapReader:
     def chunk_records(self, ci: ChunkIndex, f: BinaryIO) -> bytes:
         """The uncompressed records of one chunk, CRC checked."""
         f.seek(ci.chunk_start_offset)
-        raw = f.read(ci.chunk_length)
-        where = f'{self.path}: chunk at byte {ci.chunk_start_offset}'
-        if len(raw) != ci.chunk_length or raw[0] != OP_CHUNK:
-            raise McapError(self._msg(f'{where[len(str(self.path)) + 2:]} is missing or '
-                                      'overwritten'))
+        return self._checked_chunk(ci, f.read(ci.chunk_length))
+
+    def _checked_chunk(self, ci: ChunkIndex, raw: bytes) -> bytes:
+        """The uncompressed records of chunk ``ci`` from its record's bytes ``raw``, CRC
+        checked; the error names the file and the chunk (:meth:`chunk_where`)."""
+        where = self.chunk_where(ci)
+        if len(raw) != ci.chunk_length or raw[:1] != bytes((OP_CHUNK,)):
+            raise McapError(self._hinted(f'{where} is missing or overwritten'))
         try:
             return parse_chunk(raw[9:], where)[2]
         except McapError as exc:
-            raise McapError(f'{exc}' + (f'; {self.hint}' if self.hint else '')) from None
+            raise McapError(self._hinted(str(exc))) from None
 
     def iter_messages(self, channel_ids: set[int] | None = None
                       ) -> Iterator[tuple[int, int, int, bytes]]:
         """(channel id, log time, publish time, data) of every message, chunk by chunk."""
         with open(self.path, 'rb') as f:
-            for ci in sorted(self.contents.chunks, key=lambda c: c.chunk_start_offset):
-                where = f'{self.path}: chunk at byte {ci.chunk_start_offset}'
+            for ci in self.chunks_in_file_order:
                 records = self.chunk_records(ci, f)
                 try:
-                    for cid, log, pub, data in iter_chunk_messages(records, where):
+                    for cid, log, pub, data in iter_chunk_messages(records,
+                                                                   self.chunk_where(ci)):
                         if channel_ids is None or cid in channel_ids:
                             yield cid, log, pub, data
                 except McapError as exc:
-                    raise McapError(f'{exc}' + (f'; {self.hint}' if self.hint else '')) from None
+                    raise McapError(self._hinted(str(exc))) from None
 
     def message_arrays(self, channel_ids: set[int] | None = None
                        ) -> dict[int, tuple[np.ndarray, list[np.ndarray]]]:
@@ -665,10 +690,13 @@ class McapReader:
         of bytes when a chunk's sizes differ])}, in file order, chunks CRC checked."""
         out: dict[int, tuple[list[np.ndarray], list[np.ndarray]]] = {}
         with open(self.path, 'rb') as f:
-            for ci in sorted(self.contents.chunks, key=lambda c: c.chunk_start_offset):
+            for ci in self.chunks_in_file_order:
                 records = self.chunk_records(ci, f)
-                for cid, (logs, blocks) in _chunk_messages(records, channel_ids,
-                                                           str(self.path)).items():
+                try:
+                    found = _chunk_messages(records, channel_ids, self.chunk_where(ci))
+                except McapError as exc:
+                    raise McapError(self._hinted(str(exc))) from None
+                for cid, (logs, blocks) in found.items():
                     dest = out.setdefault(cid, ([], []))
                     dest[0].append(logs)
                     dest[1].append(blocks)
@@ -676,7 +704,8 @@ class McapReader:
 
     def verify_data(self) -> bytes:
         """Check the data section's CRC (DataEnd): every byte before the summary, message
-        indexes included (about 5 GB/s); returns the file's bytes."""
+        indexes included (about 5 GB/s); returns the file's bytes. On a mismatch the chunks are
+        checked one by one, so that the error names the changed chunk (:meth:`chunk_where`)."""
         with open(self.path, 'rb') as f:
             data = f.read()
         summary_start = struct.unpack_from('<Q', data, self.size - 8 - 20)[0]
@@ -685,19 +714,22 @@ class McapReader:
             raise McapError(self._msg('has no DataEnd record before its summary'))
         (crc,) = _U32.unpack_from(data, end + 9)
         if crc != 0 and zlib.crc32(data[:end]) != crc:
+            self._check_chunks(data)
             raise McapError(self._msg('data section CRC mismatch (bytes were changed after they '
-                                      'were written)'))
+                                      'were written) outside its chunks: every chunk with a CRC '
+                                      'checks out, a message index, schema, channel or metadata '
+                                      'record was changed'))
         return data
+
+    def _check_chunks(self, data: bytes) -> None:
+        """Every chunk of the file's bytes ``data`` checked, in file order."""
+        for ci in self.chunks_in_file_order:
+            self._checked_chunk(ci, data[ci.chunk_start_offset:
+                                         ci.chunk_start_offset + ci.chunk_length])
 
     def verify(self) -> None:
         """Check the data section's CRC and every chunk's CRC."""
-        data = self.verify_data()
-        for ci in self.contents.chunks:
-            body = data[ci.chunk_start_offset + 9:ci.chunk_start_offset + ci.chunk_length]
-            try:
-                parse_chunk(body, f'{self.path}: chunk at byte {ci.chunk_start_offset}')
-            except McapError as exc:
-                raise McapError(self._msg(str(exc)[len(str(self.path)) + 2:])) from None
+        self._check_chunks(self.verify_data())
 
 
 # ---------------------------------------------------------------------------------------------

@@ -337,7 +337,7 @@ def load_run(path: Path | str | Bag) -> RunData:
     counts = {t.name: len(by_topic.get(t.name, ())) for t in T.RECORDED}
     counts['sample_time_ns'] = int(stamps[1] - stamps[0])
     return RunData(
-        path=bag.path, custom_data=bag.custom_data, t_s=stamps / T.NS_PER_S,
+        path=bag.path, custom_data=bag.custom_data, t_s=T.seconds(stamps),
         reference=grids.get(T.REFERENCE.name, empty), measured=grids[T.MEASURED.name],
         true_state=grids.get(T.TRUE_STATE.name, empty),
         estimate=grids.get(T.ESTIMATE.name, empty),

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -217,6 +218,42 @@ def test_a_flipped_bit_is_caught_by_every_reader_path(bags, tmp_path):
         list(open_bag(path).iter_raw())
     with pytest.raises(BagError, match='CRC mismatch'):
         load_run(path)
+
+
+@pytest.mark.parametrize('name', ['plain', 'zstd'])
+def test_a_changed_byte_in_a_chunk_names_the_file_and_the_chunk(name, bags, tmp_path):
+    """One byte changed inside the middle chunk, number 13 of 25 (the messages of t = 12 ..
+    12.99 s): opening the bag (the data section's CRC), verifying it and each way of reading
+    its chunks name the file and that chunk by its number and its log-time range."""
+    path, needle = broken_copy('chunk_byte', bags[name], tmp_path / name)
+    assert needle == 'chunk 13 of 25 (log time 12-12.99 s'
+    file = str(path / 'bag.mcap')
+    for check in (open_bag, verify):
+        with pytest.raises(BagError) as err:
+            check(path)
+        text = str(err.value)
+        assert '\n' not in text and text.startswith(file + ': ' + needle), text
+        assert 'scripts/recover.sh' in text
+    reader = mcap.McapReader(file)                      # reading without the data-section check
+    for read in (reader.verify, lambda: list(reader.iter_messages()), reader.message_arrays):
+        with pytest.raises(mcap.McapError) as err:
+            read()
+        assert str(err.value).startswith(file + ': ' + needle), str(err.value)
+
+
+def test_a_changed_byte_outside_the_chunks_is_said_to_be_there(bags, tmp_path):
+    """A byte changed in a message index (between two chunks): every chunk checks out, so the
+    data section's CRC error says the change is outside the chunks."""
+    path = tmp_path / 'index'
+    shutil.copytree(bags['plain'], path)
+    file = path / 'bag.mcap'
+    ci = mcap.McapReader(file).chunks_in_file_order[12]
+    data = bytearray(file.read_bytes())
+    data[min(ci.message_index_offsets.values()) + 9 + 6 + 3] ^= 0x01    # a log time in it
+    file.write_bytes(bytes(data))
+    with pytest.raises(BagError, match='data section CRC mismatch .* outside its chunks') as err:
+        open_bag(path)
+    assert str(err.value).startswith(str(file)) and 'scripts/recover.sh' in str(err.value)
 
 
 @pytest.mark.parametrize('kind', ['unclosed', 'corrupt', 'truncated'])

@@ -6,6 +6,7 @@ import csv
 import io
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from hsv_msgs_py import topics as T
 from hsv_msgs_py.codecs import decode_joint_state
 
 N_TOPICS = len(T.RECORDED)
+REPO = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture(scope='module')
@@ -144,6 +146,22 @@ def test_broken_bag_is_one_line_error_exit_2(plain_bag, tmp_path, capsys, kind, 
     assert code == EXIT_ERROR and out == ''
     assert len(lines) == 1 and lines[0].startswith('hsv-inspect: error: ') and needle in lines[0]
     assert not (tmp_path / 'f.csv').exists()        # a partial read writes nothing
+
+
+def test_inspect_script_names_the_corrupt_chunk(plain_bag, tmp_path):
+    """scripts/inspect.sh on a bag with one byte changed inside its middle chunk (2 of 3, the
+    messages of t = 1 .. 1.99 s): exit 2 and one error line naming the file and the chunk."""
+    if Path(sys.prefix).resolve() != (REPO / '.venv').resolve():     # it would build that venv
+        pytest.skip('scripts/inspect.sh runs the repository\'s .venv: run the tests with it '
+                    '(scripts/test.sh)')
+    path, needle = broken_copy('chunk_byte', plain_bag, tmp_path / 'chunk_byte')
+    assert needle == 'chunk 2 of 3 (log time 1-1.99 s'
+    proc = subprocess.run(['bash', str(REPO / 'scripts' / 'inspect.sh'), str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == EXIT_ERROR and proc.stdout == ''
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith(f'hsv-inspect: error: {path / "bag.mcap"}: {needle}'), lines[0]
 
 
 def test_broken_bag_in_a_process_has_no_traceback(bag, tmp_path):

@@ -5,8 +5,10 @@ Per sample k, in the loop's causal order (the node graph does exactly this, one 
 box): the plant's sample at t_k (:func:`hsv_plant.kernels.plant_sample`), the reference of t_k,
 the ESO step with the fin applied over [t_k−1, t_k] and the b0 of that interval, the control
 law (backstepping eqs. 21-26 or ADRC eq. 36), the metrics, and the plant's integration to
-t_k+1 with the command held (:func:`hsv_plant.kernels.plant_step`). Times: the plant uses
-t = k T, everything stamped uses t = (k · T_ns) / 1e9, exactly as the nodes do.
+t_k+1 with the command held (:func:`hsv_plant.kernels.plant_step`). One time base: sample k's
+time is t_k = seconds(k T_ns) (:func:`hsv_msgs_py.kernels.seconds`, the contract's
+``topics.seconds`` compiled) in the plant kernels, the reference, b0, the laws and the metrics,
+exactly as every node computes it from the stamp.
 
 :func:`compile_loop` (Python) turns node configurations into :class:`LoopParams`; a full trace
 (the columns of :data:`TRACE_COLUMNS`, every value a bag message carries) feeds the bag writer
@@ -27,7 +29,7 @@ from hsv_controller.kernels import AdrcParams, BacksteppingParams, BacksteppingS
 from hsv_eso import kernels as EK
 from hsv_eso.kernels import EsoGains, EsoState
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.kernels import B0Table, b0_radps2, njit
+from hsv_msgs_py.kernels import B0Table, b0_radps2, njit, seconds
 from hsv_plant import kernels as PK
 from hsv_plant.kernels import PlantParams, PlantState
 from hsv_reference.kernels import ReferenceParams, reference_sample
@@ -104,7 +106,7 @@ def loop_step(lp, ls, trace, env, env_every):
     """Sample ``ls.next_k`` of the loop; returns (new state, status). Writes the sample's row
     of ``trace`` (if it has rows) and folds |e| into ``env`` (if it has windows)."""
     k = ls.next_k
-    t_stamp = (k * lp.sample_time_ns) / 1e9
+    t_stamp = seconds(k * lp.sample_time_ns)
     if lp.noise.shape[0] > 0:
         noise_pitch, noise_rate = lp.noise[k, 0], lp.noise[k, 1]
     else:

@@ -141,7 +141,7 @@ def run_data(run: OfflineRun) -> RunData:
     counts = {t.name: n for t in T.RECORDED}
     counts['sample_time_ns'] = int(run.t_ns[1] - run.t_ns[0]) if n > 1 else 0
     return RunData(
-        path=None, custom_data=custom_data(run), t_s=run.t_ns / T.NS_PER_S,
+        path=None, custom_data=custom_data(run), t_s=T.seconds(run.t_ns),
         reference=cols(L.TR_REFERENCE, L.REFERENCE_COLUMNS),
         measured={'pitch_rad': meas[:, 0], 'fin_applied_rad': meas[:, 1],
                   'pitch_rate_radps': meas[:, 2], 'fin_rate_radps': meas[:, 3]},
@@ -177,7 +177,8 @@ def write_run_dir(run: OfflineRun, run_dir: Path) -> str:
 
 
 def build_parser(prog: str) -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split('\n\n')[0])
+    from hsv_msgs_py.status import ArgumentParser
+    ap = ArgumentParser(prog=prog, description=__doc__.split('\n\n')[0])
     ap.add_argument('--controller', default='backstepping', help='backstepping | adrc')
     ap.add_argument('--scenario', default='nominal', help='shipped name or path to a YAML file')
     ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',

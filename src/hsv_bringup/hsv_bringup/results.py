@@ -96,7 +96,7 @@ def metrics_of(run: RunData) -> Metrics:
         raise MissingTopics(f'cannot compute the metrics of {run.path or "the run"}: the bag has '
                             f'no {", ".join(missing)} (recorded with --record-exclude?)')
     info = run_info_of(run)
-    dt = run.counts['sample_time_ns'] * 1e-9
+    dt = T.seconds(run.counts['sample_time_ns'])
     return compute_metrics(run.t_s, run.reference['phi_r_rad'], run.true_state,
                            run.estimate['f_hat_radps2'],
                            math.radians(float(info.get('fin_limit_deg', 30.0))), dt)

@@ -128,6 +128,25 @@ def test_metrics_accumulated_in_the_loop_equal_the_metrics_of_the_bag(tmp_path):
     assert metrics_of(run_data(run)) == run.metrics                     # the report's arrays
 
 
+@pytest.mark.parametrize('b0_source', ['schedule', 'live'])
+def test_one_time_base_for_every_stamped_value(tmp_path, b0_source):
+    """Sample k has one time, topics.seconds(k T_ns), in the plant, the reference, the ESO,
+    the controller and the metrics: b0 on hsv/true_state (the plant's, scoring f) equals b0
+    on hsv/eso/estimate (the observer's) bit for bit at every sample of a recorded 150 s run
+    (with the plant on k · T they differed in the last bit at 1300 of the 15 001 samples)."""
+    s = load_scenario('disturbed', [f'design.b0_source={b0_source}'])
+    write_bag(run_trace(s, 'adrc'), tmp_path / 'bag')
+    run = load_run(tmp_path / 'bag')
+    assert len(run.t_s) == 15_001
+    assert np.array_equal(run.t_s, [T.seconds(k * run.counts['sample_time_ns'])
+                                    for k in range(15_001)])
+    true_b0, estimate_b0 = run.true_state['b0_radps2'], run.estimate['b0_radps2']
+    assert np.array_equal(true_b0, estimate_b0), (
+        f'{int(np.sum(true_b0 != estimate_b0))} samples differ, the first at '
+        f't = {run.t_s[np.argmax(true_b0 != estimate_b0)]!r} s')
+    assert np.array_equal(run.internals['b0_radps2'], estimate_b0)
+
+
 def test_metrics_kernels_equal_their_py_func():
     rng = np.random.default_rng(3)
     n = 500

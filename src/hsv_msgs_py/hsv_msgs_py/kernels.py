@@ -18,13 +18,17 @@ Shared here because the plant, the observer and the controller all need them:
   semantics of ``numpy.interp``), for the design schedule, the b0 table and the ADRC gains;
 * :class:`B0Table` and :func:`b0_radps2`: the observer's input gain b0 = a4 of eq. (15) as data
   (docs/model.md, "Design schedule"), either a time table from the design schedule or the live
-  a4 = q̄ S c̄ c_e / J_z from the dynamic pressure.
+  a4 = q̄ S c̄ c_e / J_z from the dynamic pressure;
+* :func:`seconds`: :func:`hsv_msgs_py.topics.seconds` compiled, the one conversion of a stamp
+  to seconds (t_k = seconds(k T_ns)), for the plant and the compiled loop.
 """
 from __future__ import annotations
 
 from typing import NamedTuple
 
 import numpy as np
+
+from hsv_msgs_py import topics as _topics
 
 try:
     import numba as _numba
@@ -33,7 +37,7 @@ except ImportError as exc:  # numba is pinned (requirements.lock): never run unc
                       'versions in requirements.lock); NUMBA_DISABLE_JIT=1 runs the kernels '
                       'as plain Python') from exc
 
-__all__ = ['njit', 'interp_clamped', 'B0Table', 'b0_radps2', 'as_float_array',
+__all__ = ['njit', 'interp_clamped', 'B0Table', 'b0_radps2', 'as_float_array', 'seconds',
            'B0_SCHEDULE', 'B0_LIVE']
 
 
@@ -46,6 +50,10 @@ def njit(fn=None, **options):
     def wrap(f):
         return _numba.njit(**opts)(f)
     return wrap if fn is None else wrap(fn)
+
+
+# The stamp -> seconds conversion of the topic contract, compiled (not a copy: the same function).
+seconds = njit(_topics.seconds)
 
 
 def as_float_array(values) -> np.ndarray:

@@ -49,7 +49,13 @@ def stamp_ns(step: int, sample_time_ns: int) -> int:
 
 
 def seconds(t_ns: int) -> float:
-    """The one conversion from a stamp to seconds used by every node and the offline runner."""
+    """The one conversion from a stamp [integer ns] to seconds, t = t_ns / 1e9 (one correctly
+    rounded division; also elementwise on an int64 array). Every time of sample k is
+    ``seconds(k * T_ns)``, the same float everywhere: the plant (its sample, M_gz, the b0 that
+    scores f, the start of its RK4 step), the reference, the ESO, the controller, the metrics
+    and the bag readers. Compiled code calls the same function as
+    :func:`hsv_msgs_py.kernels.seconds`. Never ``k * T`` in seconds: it differs from this in
+    the last bit at 13 % of the samples (k = 35 is the first at 100 Hz)."""
     return t_ns / NS_PER_S
 
 

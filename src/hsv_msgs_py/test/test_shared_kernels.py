@@ -1,11 +1,11 @@
 """The kernels several packages share (hsv_msgs_py.kernels) and the b0 parameters (hsv_msgs_py.b0).
 
 Verifies: every compiled kernel of hsv_msgs_py.kernels equals its plain-Python ``.py_func`` bit
-for bit (representative and edge inputs); interp_clamped has numpy.interp's semantics (constant
-outside, exact at the knots, one knot = constant) and values; b0_radps2 in schedule and live
-mode; the kernel decorator refuses fastmath; B0Config validation and compile_b0 (that its
-defaults are the plant's values is checked in hsv_plant's tests: hsv_msgs_py cannot depend on
-hsv_plant).
+for bit (representative and edge inputs), seconds (topics.seconds compiled) included;
+interp_clamped has numpy.interp's semantics (constant outside, exact at the knots, one knot =
+constant) and values; b0_radps2 in schedule and live mode; the kernel decorator refuses
+fastmath; B0Config validation and compile_b0 (that its defaults are the plant's values is
+checked in hsv_plant's tests: hsv_msgs_py cannot depend on hsv_plant).
 """
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from hsv_msgs_py import kernels as K
+from hsv_msgs_py import topics as T
 from hsv_msgs_py.b0 import NOMINAL_A4_PER_PA, B0Config, compile_b0
 from hsv_msgs_py.config import ConfigError, flatten, from_flat
 from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func, result_difference
@@ -72,6 +73,17 @@ def test_compiled_kernel_equals_py_func(name):
 def test_decorator_refuses_fastmath():
     with pytest.raises(ValueError, match='fastmath'):
         K.njit(fastmath=True)
+
+
+def test_seconds_kernel_is_the_contracts_conversion_compiled():
+    """K.seconds is topics.seconds compiled (one definition): the same float for every stamp of
+    a 150 s run at 100 Hz and 200 Hz and for stamps near 2^53 ns, compiled or not."""
+    assert K.seconds.py_func is T.seconds
+    for period_ns in (10_000_000, 5_000_000):
+        stamps = [k * period_ns for k in range(15_001)]
+        assert [K.seconds(t) for t in stamps] == [T.seconds(t) for t in stamps]
+    big = [2 ** 53 - 1, 2 ** 52 + 12_345, 10 ** 15 + 7]
+    assert [K.seconds(t) for t in big] == [t / 1e9 for t in big]
 
 
 # -- interp_clamped --------------------------------------------------------------------------

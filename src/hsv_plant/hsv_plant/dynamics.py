@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import param, validate
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import check_altitude
@@ -94,7 +95,14 @@ class PlantConfig:
 
 def compile_plant(config: PlantConfig, sample_time_s: float = 1.0,
                   vehicle: WingedCone = WingedCone()) -> PlantParams:
-    """The kernels' :class:`PlantParams` of ``config`` at sample time T (SI, resolved once)."""
+    """The kernels' :class:`PlantParams` of ``config`` at sample time T (SI, resolved once).
+    T must be a whole number of nanoseconds (the stamps t_k = k T are integer ns), else a
+    one-line ValueError."""
+    period_ns = round(sample_time_s * T.NS_PER_S)
+    if period_ns <= 0 or T.seconds(period_ns) != sample_time_s:
+        raise ValueError(f'sample_time_s = {sample_time_s!r} is not a whole number of '
+                         'nanoseconds: the plant is timed by its stamps t_k = k T in integer ns '
+                         '(e.g. 0.01 or 0.005 s)')
     if config.actuator_time_constant_s > 0.0:
         actuator = K.ACT_LAG
     elif config.actuator_rate_limit_degps > 0.0:
@@ -116,7 +124,8 @@ def compile_plant(config: PlantConfig, sample_time_s: float = 1.0,
         disturbance_amplitude_nm=float(config.disturbance_amplitude_nm),
         disturbance_frequency_radps=float(config.disturbance_frequency_radps),
         disturbance_phase_rad=float(config.disturbance_phase_rad),
-        sample_time_s=float(sample_time_s), substeps=int(config.substeps))
+        sample_time_s=float(sample_time_s), sample_time_ns=int(period_ns),
+        substeps=int(config.substeps))
 
 
 def dynamic_pressure_pa(rho_kgpm3: float, speed_mps: float) -> float:

@@ -35,7 +35,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hsv_msgs_py.kernels import b0_radps2, njit
+from hsv_msgs_py.kernels import b0_radps2, njit, seconds
 from hsv_reference.kernels import reference_sample
 
 # Actuator models (PlantParams.actuator).
@@ -92,11 +92,12 @@ class PlantParams(NamedTuple):
     disturbance_frequency_radps: float
     disturbance_phase_rad: float
     sample_time_s: float          # T
+    sample_time_ns: int           # T in integer ns: t_k = seconds(k T_ns), the stamp's time
     substeps: int                 # RK4 steps per sample
 
 
 class PlantState(NamedTuple):
-    """The plant at sample k (t_k = k T)."""
+    """The plant at sample k (t_k = seconds(k T_ns), the time of its stamp)."""
 
     k: int
     speed_mps: float
@@ -362,7 +363,7 @@ def plant_step(p, s, fin_cmd_rad):
         return s, STATUS_FIN_NOT_FINITE
     u = saturate_fin(fin_cmd_rad, p.fin_limit_rad)
     T = p.sample_time_s
-    t0 = s.k * T
+    t0 = seconds(s.k * p.sample_time_ns)
     v, th, w, ph, al, dl = (s.speed_mps, s.flight_path_rad, s.pitch_rate_radps, s.pitch_rad,
                             s.altitude_m, s.fin_actuator_rad)
     status = 0
@@ -478,12 +479,13 @@ def validity_mask(alpha_rad, mach, altitude_m, box):
 
 @njit(inline='always')
 def plant_sample(p, b0_table, s, noise_pitch_rad, noise_rate_radps):
-    """The sample at t_k = k T (outputs of the plant node) and a status code.
+    """The sample at t_k = seconds(k T_ns), the time of its stamp (outputs of the plant node),
+    and a status code.
 
     The fin applied at t_k is the one that acted over [t_k−1, t_k]; ω̇ is its left limit, and
     the true lumped disturbance is f = ω̇ − b0(t_k) δ_applied (eqs. 7-8 as the ESO sees it).
     """
-    t = s.k * p.sample_time_s
+    t = seconds(s.k * p.sample_time_ns)
     v, th, w, ph, h = (s.speed_mps, s.flight_path_rad, s.pitch_rate_radps, s.pitch_rad,
                        s.altitude_m)
     if p.actuator == ACT_RATE:

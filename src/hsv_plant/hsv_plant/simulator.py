@@ -30,6 +30,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import param, validate
 from hsv_msgs_py.kernels import B0_LIVE, B0Table, as_float_array
 from hsv_plant import kernels as K
@@ -235,7 +236,8 @@ class PlantSimulator:
 
     @property
     def t_s(self) -> float:
-        return self._state.k * self.sample_time_s
+        """t_k, the time of sample k's stamp (the plant kernels' time)."""
+        return T.seconds(T.stamp_ns(self._state.k, self.params.sample_time_ns))
 
     @property
     def plant_state(self) -> PlantState:

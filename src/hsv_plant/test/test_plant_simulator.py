@@ -15,9 +15,17 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from hsv_msgs_py import topics as T
 from hsv_msgs_py.b0 import B0Config, compile_b0
 from hsv_msgs_py.config import ConfigError
-from hsv_msgs_py.kernels import B0_LIVE, B0_SCHEDULE, B0Table, as_float_array, interp_clamped
+from hsv_msgs_py.kernels import (
+    B0_LIVE,
+    B0_SCHEDULE,
+    B0Table,
+    as_float_array,
+    b0_radps2,
+    interp_clamped,
+)
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import AtmosphereRangeError
 from hsv_plant.core import PlantCore, PlantNodeConfig
@@ -36,6 +44,7 @@ from hsv_plant.trim import trim
 from hsv_plant.vehicle import WingedCone
 
 T_S = 0.01                         # the paper's 100 Hz
+PERIOD_NS = T.sample_time_ns(1.0 / T_S)   # the same period as the stamps' integer ns
 VEHICLE = WingedCone()
 PITCH_ERROR_TOL_RAD = 1e-6         # the brief's bound for RK4 vs DOP853 over 150 s
 DOP853_RTOL, DOP853_ATOL = 1e-12, 1e-12
@@ -195,6 +204,28 @@ def test_disturbance_moment_in_the_sample():
                                                     rel=SINE_TIME_REL_TOL)
 
 
+def test_every_sample_is_timed_by_its_stamp():
+    """t_k of sample k is topics.seconds(k T_ns), the float every node computes from the stamp,
+    bit for bit (not k · T, which differs in the last bit at 13 % of the samples: k = 35 is
+    the first): the sample's t_s, the time of M_gz and of the b0 that f is scored with."""
+    cfg = PlantConfig(disturbance_amplitude_nm=1.5e6, disturbance_phase_rad=0.3)
+    table = compile_b0(B0Config())
+    sim = trimmed(cfg, b0=table)
+    for k in range(120):
+        t = T.seconds(T.stamp_ns(k, PERIOD_NS))
+        s = sim.sample()
+        assert s.t_s == sim.t_s == t, k
+        assert s.disturbance_moment_nm == K.disturbance_moment_nm(t, sim.params), k
+        assert s.b0_radps2 == b0_radps2(table, t, s.dynamic_pressure_pa), k
+        sim.step(sim.trim_point.fin_rad)
+
+
+def test_a_sample_time_off_the_nanosecond_grid_is_refused():
+    with pytest.raises(ValueError, match='sample_time_s = 0.0033333333333333335 is not a whole '
+                                         'number of nanoseconds'):
+        PlantSimulator(PlantConfig(), 1.0 / 300.0, InitialCondition())
+
+
 def test_lumped_disturbance_is_omega_dot_minus_b0_fin():
     # A constant b0 (one-knot schedule): f = ω̇ − b0 δ_applied exactly.
     constant = B0Table(B0_SCHEDULE, as_float_array([0.0]), as_float_array([2.5]), 0.0)
@@ -204,14 +235,15 @@ def test_lumped_disturbance_is_omega_dot_minus_b0_fin():
     s = sim.sample()
     assert s.b0_radps2 == 2.5
     assert s.lumped_disturbance_radps2 == s.pitch_accel_radps2 - 2.5 * s.fin_applied_rad
-    # A schedule is read at the sample's own time t_k.
+    # A schedule is read at the sample's own time t_k (its stamp's).
     cfg = B0Config(feature_times_s=(0.0, 0.2, 1.0), a4_radps2=(2.8, 2.6, 2.0))
     table = compile_b0(cfg)
     scheduled = trimmed(b0=table)
     for k in range(1, 60):
         scheduled.step(scheduled.trim_point.fin_rad)
         s = scheduled.sample()
-        assert s.b0_radps2 == interp_clamped(k * T_S, table.times_s, table.a4_radps2)
+        assert s.b0_radps2 == interp_clamped(T.seconds(T.stamp_ns(k, PERIOD_NS)),
+                                             table.times_s, table.a4_radps2)
         assert s.lumped_disturbance_radps2 == s.pitch_accel_radps2 - s.b0_radps2 \
             * s.fin_applied_rad
     # With the default b0 (live nominal a4) and a nominal plant, f is exactly ω̇ with zero fin:

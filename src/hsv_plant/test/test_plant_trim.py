@@ -34,8 +34,9 @@ VEHICLE = WingedCone()
 NOTE_QBAR_REL_TOL = 1e-5
 # Wang & Stengel's μ = 1.39e16 ft^3/s^2 (3.936e14 m^3/s^2): reproduces the note's "≈ 2.12 deg".
 MU_WANG_STENGEL_M3PS2 = 1.39e16 * FT_M ** 3
-# Nominal trajectory vs the independent integration: measured 6e-11 (table vs 1 m-grid
-# ambiance, both DOP853 at rtol 1e-10).
+# Nominal trajectory (compiled RK4 at 0.01 s on the atmosphere table) vs the independent
+# integration (DOP853 at rtol 1e-10 on a 1 m grid of ambiance): measured 6.4e-11 in h, 3e-12 in
+# V and 1.1e-11 rad in θ.
 NOMINAL_TRAJECTORY_REL_TOL = 1e-8
 NOMINAL_FLIGHT_PATH_ABS_TOL = 1e-9
 # Trim α ∝ m (lift linear in α): the scaling is exact up to the trim residual.
