@@ -3,24 +3,30 @@
 Every figure is measured REPEAT times in this one run and printed as min / median (these
 machines are shared and noisy); every ratio is of two figures of this run. Sections:
 
-1. compiled loop (issue 10): the loop kernel alone and the offline runner without a bag
+1. compiled loop: the loop kernel alone and the offline runner without a bag
    (µs a step, real-time factor), the runner with its bag, the bag writer against the `mcap`
-   library's writer (messages/s), the whole ``hsv-simulate`` command of a 1500 s run as extra
+   library's on the same payloads, schemas, chunks and compression (messages/s; alone with
+   ``--only writer``), the whole ``hsv-simulate`` command of a 1500 s run as extra
    wall time over a 10 s run, the batch engine over all cores against one core (parallel
    efficiency), the ADRC tuning, the kernels' first compile and a node's start-up;
-2. campaigns (issue 11): 1000 paired draws x 2 laws x 150 s in-process, and on a Dask cluster
+2. campaigns: 1000 paired draws x 2 laws of the scenario in-process, and on a Dask cluster
    (scheduler + 2 workers on 127.0.0.1) the throughput and overhead per chunk; bytes kept a run;
-3. node graph (issues 12 and 14): per configuration (default; /clock at 10 Hz; 10 Hz and the
+3. node graph: per configuration (default; /clock at 10 Hz; 10 Hz and the
    recorder without true state and internals) the whole run, the loop, the step time against
    its CPU bound (deliveries a step x CPU per delivery / cores, from the round trips of a
    minimal ping-pong measured here) and the start-up cost (whole minus loop); real-time pacing
    against the asked factor; bag compression ratio and cost.
+
+Every duration, rate and count is the scenario's (or this script's parameter below); the node
+graph's figures are read from the run's ``metrics.json`` (its ``timing``).
 """
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import os
-import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -32,6 +38,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 PY = sys.executable
 REPEAT = 3
+SECTIONS = ('loop', 'writer', 'campaign', 'dask', 'graph')   # --only; writer: part of loop
+LOOP_SCENARIO = 'disturbed'         # sections 1 and 2 (the campaigns' default scenario)
+GRAPH_SCENARIO = 'nominal'          # section 3: hsv-run's default scenario and controller
+COMMAND_DURATIONS_S = (10.0, 1500.0)   # hsv-simulate: a short and a long run
+BATCH_RUNS = 200
+CAMPAIGN_RUNS = 1000
+DASK_RUNS = 400
+PACING_DURATION_S = 10.0
+SCHEDULER_START_S = 60.0            # the Dask scheduler writes its address file within this
+KERNEL_US_REFERENCE = 0.5           # µs a loop step (README, Speed) when section 1 is not run
+
+
+def steps_of(scenario) -> int:
+    """Samples of a run of ``scenario`` (its last step + 1)."""
+    from hsv_msgs_py import topics as T
+    return T.final_step(scenario.duration_s, T.sample_time_ns(scenario.sample_rate_hz)) + 1
 
 
 def stats(xs: list[float]) -> str:
@@ -54,10 +76,10 @@ def loop_section(n: int) -> dict[str, float]:
     from hsv_bringup.offline import run_trace, simulate
     from hsv_bringup.scenario import load_scenario, node_configs
 
-    s = load_scenario('disturbed')
-    steps = round(s.duration_s * s.sample_rate_hz) + 1
+    s = load_scenario(LOOP_SCENARIO)
+    steps = steps_of(s)
     c = node_configs(s, 'backstepping')
-    lp = L.compile_loop(c.plant, c.reference, c.eso, c.controller, c.trim_point)
+    lp = L.compile_loop(c.plant, c.reference, c.eso, c.controller)
     no_env, no_tr = np.zeros(0), np.zeros((0, L.N_TRACE))
     L.run_loop(lp, L.loop_init(lp), lp.final_step, no_tr, no_env, 1)       # warm
 
@@ -76,7 +98,8 @@ def loop_section(n: int) -> dict[str, float]:
             return time.perf_counter() - t0
     runner(True)
     k, r, b = repeat(kernel, n), repeat(lambda: runner(False), n), repeat(lambda: runner(True), n)
-    say('## 1. compiled loop (disturbed scenario, 150 s, 15 001 samples, backstepping)')
+    say(f'## 1. compiled loop ({s.name} scenario, {s.duration_s:g} s, {steps} samples, '
+        'backstepping)')
     for name, xs in (('loop kernel alone (run_loop, no trace)', k),
                      ('offline runner, no bag (trace kept)', r),
                      ('offline runner with its bag', b)):
@@ -87,51 +110,95 @@ def loop_section(n: int) -> dict[str, float]:
 
 
 def writer_section(n: int) -> None:
-    """Our bag writer against the mcap library's (both zstd chunks, same messages)."""
-    from mcap.writer import CompressionType, Writer
+    """Our bag writer against the `mcap` library's `Writer` on the same run, each given what it
+    takes: the same pre-serialised payloads (ours a (samples, size) array per topic, the library
+    one bytes object per message, made before the clock starts), the real ros2msg schemas and
+    the channels with their metadata, the same Metadata record, chunks of the same second each
+    (the library's `flush()` closes its chunk where ours does), chunk, data-section and summary
+    CRCs, message and chunk indexes, statistics, summary offsets, and the file fsynced. What the
+    library cannot do alike: its zstd level (zstandard's default 3; ours 1), a batch API (one
+    `add_message` call per message), schemas and channels before the first chunk (it puts them
+    in it). Ours also writes metadata.yaml and the disk reserve (the whole bag directory)."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, IndexType, Writer
 
-    from hsv_bag.runbag import RunBagWriter
+    from hsv_bag.rosbag2 import CUSTOM_METADATA, mcap_layout
+    from hsv_bag.runbag import CHUNK_PERIOD_NS, RunBagWriter, run_topics
     from hsv_bringup.offline import bag_messages, custom_data, run_trace
     from hsv_bringup.scenario import load_scenario
 
-    run = run_trace(load_scenario('disturbed'), 'backstepping')
+    run = run_trace(load_scenario(LOOP_SCENARIO), 'backstepping')
     msgs = [(topic, rows[0:len(rows)]) for topic, rows in bag_messages(run)]   # encoded once
     total = sum(len(p) for _, p in msgs)
+    custom = custom_data(run)
+    schemas, channels = mcap_layout(run_topics())
+    t_list = run.t_ns.tolist()
+    samples = [[(cid, payload[i].tobytes()) for cid, (_t, payload) in enumerate(msgs, start=1)]
+               for i in range(len(t_list))]              # channel ids 1.. in topic order, as ours
+    periods = [t // CHUNK_PERIOD_NS for t in t_list]
+    cuts = {i for i in range(1, len(t_list)) if periods[i] != periods[i - 1]}
 
-    def ours(compression: str) -> tuple[float, int]:
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            with RunBagWriter(Path(tmp) / 'bag', custom_data(run), compression=compression) as w:
-                w.write_run(run.t_ns, msgs)
-            dt = time.perf_counter() - t0
-            return dt, (Path(tmp) / 'bag' / 'bag.mcap').stat().st_size
+    root = Path(tempfile.mkdtemp(prefix='hsv-bench-writer-'))
+    made = itertools.count()
 
-    def library() -> float:
-        with tempfile.TemporaryDirectory() as tmp, open(Path(tmp) / 'x.mcap', 'wb') as f:
-            t0 = time.perf_counter()
-            w = Writer(f, chunk_size=1 << 20, compression=CompressionType.ZSTD)
-            w.start('ros2', 'hsv')
-            sid = w.register_schema('s', 'ros2msg', b'')
-            cids = {t: w.register_channel(t, 'cdr', sid) for t, _ in msgs}
-            for i, t_ns in enumerate(run.t_ns):
-                for topic, payload in msgs:
-                    w.add_message(cids[topic], int(t_ns), payload[i].tobytes(), int(t_ns))
+    def ours(compression: str) -> tuple[float, Path]:
+        path = root / f'{next(made)}' / 'bag'
+        t0 = time.perf_counter()
+        with RunBagWriter(path, custom, compression=compression) as w:
+            w.write_run(run.t_ns, msgs)
+        return time.perf_counter() - t0, path / 'bag.mcap'
+
+    def library(compression: CompressionType) -> tuple[float, Path]:
+        path = root / f'{next(made)}.mcap'
+        t0 = time.perf_counter()
+        with open(path, 'wb') as f:
+            w = Writer(f, chunk_size=1 << 40, compression=compression,
+                       index_types=IndexType.ALL, enable_crcs=True, enable_data_crcs=True)
+            w.start('ros2', 'mcap-python')
+            sids = {s.id: w.register_schema(s.name, s.encoding, s.data) for s in schemas}
+            for c in channels:
+                w.register_channel(c.topic, c.message_encoding, sids[c.schema_id], c.metadata)
+            w.add_metadata(CUSTOM_METADATA, custom)
+            add, flush = w.add_message, w.flush
+            for i, (t, items) in enumerate(zip(t_list, samples)):
+                if i in cuts:
+                    flush()                                   # the chunk ends where ours does
+                for cid, data in items:
+                    add(cid, t, data, t)
             w.finish()
-            return time.perf_counter() - t0
-    z = repeat(lambda: ours('zstd'), n)
-    u = repeat(lambda: ours(''), n)
-    lib = repeat(library, n)
-    say(f'\nbag writer, {total} messages of a 150 s run:')
-    say(f'  ours, zstd chunks          {stats([x for x, _ in z])} s   '
-        f'{stats([total / x / 1e6 for x, _ in z])} M messages/s   {z[0][1] / 1e6:.2f} MB')
-    say(f'  ours, uncompressed         {stats([x for x, _ in u])} s   '
-        f'{stats([total / x / 1e6 for x, _ in u])} M messages/s   {u[0][1] / 1e6:.2f} MB')
-    say(f'  mcap library Writer, zstd  {stats(lib)} s   {stats([total / x / 1e6 for x in lib])} '
-        f'M messages/s (add_message per message)')
+            f.flush()
+            os.fsync(f.fileno())
+        return time.perf_counter() - t0, path
+
+    def shape(path: Path) -> str:
+        with open(path, 'rb') as f:
+            st = make_reader(f).get_summary().statistics
+        return (f'{st.message_count} messages, {st.chunk_count} chunks, '
+                f'{path.stat().st_size / 1e6:.2f} MB')
+
+    say(f'\nbag writer, {total} messages of a {run.scenario.duration_s:g} s run (the same '
+        'payloads, schemas, chunks, CRCs and indexes; docs/bags.md):')
+    size = {}
+    try:
+        for label, fn in (('ours, zstd (level 1)', lambda: ours('zstd')),
+                          ('mcap library Writer, zstd (level 3)',
+                           lambda: library(CompressionType.ZSTD)),
+                          ('ours, uncompressed', lambda: ours('')),
+                          ('mcap library Writer, uncompressed',
+                           lambda: library(CompressionType.NONE))):
+            fn()                                              # warm (imports, first pages)
+            got = repeat(fn, n)
+            xs = [x for x, _ in got]
+            size[label] = got[0][1].stat().st_size
+            say(f'  {label:<36} {stats(xs)} s   {stats([total / x / 1e6 for x in xs])} M '
+                f'messages/s   {shape(got[0][1])}')
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
     def runner(compression: str) -> float:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            r = run_trace(load_scenario('disturbed'), 'backstepping')
+            r = run_trace(load_scenario(LOOP_SCENARIO), 'backstepping')
             with RunBagWriter(Path(tmp) / 'bag', custom_data(r), compression=compression) as w:
                 w.write_run(r.t_ns, bag_messages(r))
             return time.perf_counter() - t0
@@ -140,7 +207,8 @@ def writer_section(n: int) -> None:
         rz.append(runner('zstd'))
         ru.append(runner(''))
     cost = statistics.median(rz) / statistics.median(ru) - 1
-    say(f'  compression: {u[0][1] / z[0][1]:.1f}x smaller; offline runner with its bag '
+    ratio = size['ours, uncompressed'] / size['ours, zstd (level 1)']
+    say(f'  compression: {ratio:.1f}x smaller; offline runner with its bag '
         f'{stats(rz)} s zstd against {stats(ru)} s uncompressed: zstd costs {100 * cost:.1f} % '
         'of the offline throughput (medians; the default is zstd while this is < 10 %)')
 
@@ -153,37 +221,40 @@ def command_section(n: int) -> None:
                             '--duration', str(duration), '--out', f'{tmp}/r'], check=True,
                            capture_output=True)
             return time.perf_counter() - t0
-    short, long_ = repeat(lambda: cmd(10.0), n), repeat(lambda: cmd(1500.0), n)
-    extra = [b - a for a, b in zip(short, long_)]
-    say(f'\nhsv-simulate, whole command: 10 s run {stats(short)} s, 1500 s run {stats(long_)} s;'
-        f' extra wall for 1490 s simulated {stats(extra)} s = RTF '
-        f'{stats([1490 / x for x in extra])}')
+    a, b = COMMAND_DURATIONS_S
+    short, long_ = repeat(lambda: cmd(a), n), repeat(lambda: cmd(b), n)
+    extra = [y - x for x, y in zip(short, long_)]
+    say(f'\nhsv-simulate, whole command: {a:g} s run {stats(short)} s, {b:g} s run '
+        f'{stats(long_)} s; extra wall for {b - a:g} s simulated {stats(extra)} s = RTF '
+        f'{stats([(b - a) / x for x in extra])}')
 
 
 def batch_section(n: int, kernel_us: float, steps: int) -> None:
     import numba
 
     from hsv_bringup import loop as L
-    from hsv_studies.campaign import make_plan
+    from hsv_studies.campaign_plan import make_plan
     from hsv_studies.chunks import loop_params
 
-    plan = make_plan('disturbed', [], ['backstepping'], 200, 'paper', 1)
+    runs = BATCH_RUNS
+    plan = make_plan(LOOP_SCENARIO, [], ['backstepping'], runs, 'paper', 1)
     lps = L.batch_list([loop_params(plan, plan.parsed.draw(1, k), 'backstepping')
-                        for k in range(200)])
-    L.run_batch(L.batch_list([lps[0]]), 50, 301)
+                        for k in range(runs)])
+    every, windows = plan.envelope_every, plan.windows            # as a campaign's chunk
+    L.run_batch(L.batch_list([lps[0]]), every, windows)
     cores = numba.config.NUMBA_NUM_THREADS
 
     def batch(threads: int) -> float:
         numba.set_num_threads(threads)
         t0 = time.perf_counter()
-        L.run_batch(lps, 50, 301)
+        L.run_batch(lps, every, windows)
         return time.perf_counter() - t0
     one, alln = repeat(lambda: batch(1), n), repeat(lambda: batch(cores), n)
     numba.set_num_threads(cores)
     eff = [min(one) / (x * cores) for x in alln]
-    say(f'\nbatch engine, 200 runs of 150 s: 1 thread {stats(one)} s '
-        f'({stats([200 / x for x in one])} runs/s), {cores} threads {stats(alln)} s '
-        f'({stats([200 / x for x in alln])} runs/s); parallel efficiency {stats(eff)}')
+    say(f'\nbatch engine, {runs} runs of {plan.base.duration_s:g} s: 1 thread {stats(one)} s '
+        f'({stats([runs / x for x in one])} runs/s), {cores} threads {stats(alln)} s '
+        f'({stats([runs / x for x in alln])} runs/s); parallel efficiency {stats(eff)}')
     say(f'  one-run kernel speed x cores would give {cores * 1e6 / (kernel_us * steps):.0f} '
         'runs/s')
 
@@ -191,7 +262,7 @@ def batch_section(n: int, kernel_us: float, steps: int) -> None:
 def tuning_section() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        subprocess.run([PY, '-m', 'hsv_controller.tuning', '--out', f'{tmp}/g.yaml'],
+        subprocess.run([PY, '-m', 'hsv_design.tuning', '--out', f'{tmp}/g.yaml'],
                        check=True, capture_output=True)
         say(f'\nADRC gain tuning (hsv-tune-adrc, DE on the compiled loop kernels): '
             f'{time.perf_counter() - t0:.1f} s')
@@ -208,16 +279,29 @@ def compile_section() -> None:
         warm = time.perf_counter() - t0
     say(f'\nkernels: first compile (empty cache, as on a fresh clone) {cold:.1f} s; with the '
         f'cache {warm:.1f} s')
-    probe = ('import time; t = time.perf_counter(); import rclpy; t1 = time.perf_counter(); '
-             'import {m}; from {c} import {k}; {k}(); print(t1 - t, time.perf_counter() - t1)')
-    for m, c, k in (('hsv_plant.node', 'hsv_plant.core', 'PlantNodeConfig'),
-                    ('hsv_eso.node', 'hsv_eso.core', 'EsoNodeConfig'),
-                    ('hsv_controller.node', 'hsv_controller.core', 'ControllerNodeConfig'),
-                    ('hsv_reference.node', 'hsv_reference.core', 'ReferenceNodeConfig'),
-                    ('hsv_bringup.recorder', 'hsv_bringup.recording', 'RecorderConfig')):
+    # Each node's configuration built from the run's parameters, as the node does (the plant's
+    # initial state and the observer's b0 have no defaults: the run gives them).
+    from hsv_bringup.scenario import load_scenario, loop_nodes, node_configs
+    from hsv_msgs_py.config import flatten
+    params = {role: flatten(cfg) for role, cfg in
+              loop_nodes(node_configs(load_scenario('nominal'), 'backstepping')).items()}
+    params['recorder'] = {}
+    probe = ('import json, sys, time; t = time.perf_counter(); import rclpy; '
+             't1 = time.perf_counter(); import {m}; from {c} import {k}; '
+             'from hsv_msgs_py.config import from_flat; from_flat({k}, json.loads(sys.argv[1])); '
+             'print(t1 - t, time.perf_counter() - t1)')
+    for m, c, k, role in (('hsv_plant.node', 'hsv_plant.core', 'PlantNodeConfig', 'plant'),
+                          ('hsv_eso.node', 'hsv_eso.core', 'EsoNodeConfig', 'eso'),
+                          ('hsv_controller.node', 'hsv_controller.core', 'ControllerNodeConfig',
+                           'controller'),
+                          ('hsv_reference.node', 'hsv_reference.core', 'ReferenceNodeConfig',
+                           'reference'),
+                          ('hsv_bringup.recorder', 'hsv_bringup.recording', 'RecorderConfig',
+                           'recorder')):
         xs = []
         for _ in range(3):
-            out = subprocess.run([PY, '-c', probe.format(m=m, c=c, k=k)], check=True,
+            out = subprocess.run([PY, '-c', probe.format(m=m, c=c, k=k),
+                                  json.dumps(params[role])], check=True,
                                  capture_output=True, text=True).stdout.split()
             xs.append(float(out[1]))
         say(f'  {m:<22} import + config with a warm cache {stats(xs)} s (beyond rclpy)')
@@ -226,35 +310,48 @@ def compile_section() -> None:
 # -- 2. campaigns -----------------------------------------------------------------------------
 def campaign_section(n: int, kernel_us: float, steps: int) -> None:
     import numba
+
+    from hsv_studies.campaign_plan import load_plan
     cores = numba.config.NUMBA_NUM_THREADS
     walls = []
     for _ in range(n):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            subprocess.run([PY, '-m', 'hsv_studies.campaign', '--runs', '1000', '--quiet',
-                            '--no-figures', '--out', f'{tmp}/c'], check=True,
+            subprocess.run([PY, '-m', 'hsv_studies.campaign', '--runs', str(CAMPAIGN_RUNS),
+                            '--quiet', '--no-figures', '--out', f'{tmp}/c'], check=True,
                            capture_output=True)
             walls.append(time.perf_counter() - t0)
-            kept = sum(p.stat().st_size for p in Path(f'{tmp}/c/chunks').glob('*.npz')) / 2000
-            row = Path(f'{tmp}/c/runs.csv').stat().st_size / 2000
+            plan = load_plan(Path(f'{tmp}/c'))
+            loops = plan.runs * len(plan.controllers)
+            kept = sum(p.stat().st_size for p in Path(f'{tmp}/c/chunks').glob('*.npz')) / loops
+            row = Path(f'{tmp}/c/runs.csv').stat().st_size / loops
+    base, laws = plan.base, len(plan.controllers)
     ideal = cores * 1e6 / (kernel_us * steps)
-    say('\n## 2. campaigns (disturbed, dispersion paper, 1000 draws x 2 laws x 150 s = 30 M steps)')
+    say(f'\n## 2. campaigns ({base.name}, dispersion {plan.parsed.name}, {plan.runs} draws x '
+        f'{laws} laws x {base.duration_s:g} s = {loops * plan.samples / 1e6:.0f} M steps)')
     say(f'in-process, whole command incl. imports, draws, table and summary: {stats(walls)} s = '
-        f'{stats([2000 / w for w in walls])} loops/s; one-run kernel speed x {cores} cores '
-        f'would be {ideal:.0f} loops/s (ratio {stats([2000 / w / ideal for w in walls])})')
-    say(f'kept per run and law: {kept:.0f} B in chunks/ (metrics accumulator, status, 301-window '
-        f'float32 envelope, draw), {row:.0f} B of runs.csv; 100 000 runs x 2 laws: '
-        f'{2e5 * kept / 1e6:.0f} MB on disk, streamed chunk by chunk')
+        f'{stats([loops / w for w in walls])} loops/s; one-run kernel speed x {cores} cores '
+        f'would be {ideal:.0f} loops/s (ratio {stats([loops / w / ideal for w in walls])})')
+    say(f'kept per run and law: {kept:.0f} B in chunks/ (metrics accumulator, status, '
+        f'{plan.windows}-window float32 envelope, draw), {row:.0f} B of runs.csv; 100 000 runs x '
+        f'{laws} laws: {1e5 * laws * kept / 1e6:.0f} MB on disk, streamed chunk by chunk')
 
 
 def dask_section(n: int) -> None:
-    from hsv_msgs_py.supervisor import Supervisor
+    from hsv_bringup.supervisor import Supervisor
     with tempfile.TemporaryDirectory() as tmp, Supervisor(log_dir=Path(tmp)) as sup:
         sched = Path(tmp) / 's.json'
-        sup.start('scheduler', [PY, '-m', 'distributed.cli.dask_scheduler', '--host',
-                                '127.0.0.1', '--port', '0', '--dashboard-address', '127.0.0.1:0',
-                                '--scheduler-file', str(sched)])
-        while not sched.exists():
+        scheduler = sup.start('scheduler', [PY, '-m', 'distributed.cli.dask_scheduler',
+                                            '--host', '127.0.0.1', '--port', '0',
+                                            '--dashboard-address', '127.0.0.1:0',
+                                            '--scheduler-file', str(sched)])
+        deadline = time.monotonic() + SCHEDULER_START_S
+        while not sched.exists():       # the scheduler writes its address once it listens
+            if scheduler.returncode is not None or time.monotonic() > deadline:
+                raise SystemExit(f'bench.py: error: the Dask scheduler wrote no address file '
+                                 f'within {SCHEDULER_START_S:g} s (exit code '
+                                 f'{scheduler.returncode}); its last lines: '
+                                 + ' | '.join(scheduler.lines()[-3:]))
             time.sleep(0.1)
         address = json.loads(sched.read_text())['address']
         for i in range(2):
@@ -268,17 +365,18 @@ def dask_section(n: int) -> None:
         def run(extra: list[str], chunk: int) -> float:
             with tempfile.TemporaryDirectory() as out:
                 t0 = time.perf_counter()
-                subprocess.run([PY, '-m', 'hsv_studies.campaign', '--runs', '400', '--quiet',
-                                '--no-figures', '--chunk-runs', str(chunk), '--out', f'{out}/c',
-                                *extra], check=True, capture_output=True)
+                subprocess.run([PY, '-m', 'hsv_studies.campaign', '--runs', str(DASK_RUNS),
+                                '--quiet', '--no-figures', '--chunk-runs', str(chunk), '--out',
+                                f'{out}/c', *extra], check=True, capture_output=True)
                 return time.perf_counter() - t0
         run(['--scheduler', address], 50)                      # workers load the kernels
         local = repeat(lambda: run([], 50), n)
         for chunk in (50, 10):
             remote = repeat(lambda c=chunk: run(['--scheduler', address], c), n)
-            chunks = 400 // chunk
+            chunks = -(-DASK_RUNS // chunk)
             over = [(r - statistics.median(local)) / chunks for r in remote]
-            say(f'Dask, 2 workers x 1 thread on 127.0.0.1, 400 draws in chunks of {chunk}: '
+            say(f'Dask, 2 workers x 1 thread on 127.0.0.1, {DASK_RUNS} draws in chunks of '
+                f'{chunk}: '
                 f'{stats(remote)} s against {stats(local)} s in-process '
                 f'(throughput ratio {stats([statistics.median(local) / r for r in remote])}); '
                 f'overhead a chunk {stats([1e3 * o for o in over])} ms')
@@ -294,37 +392,43 @@ CONFIGS = {
 }
 
 
-def deliveries(extra: list[str]) -> float:
+def deliveries(extra: list[str], sample_rate_hz: float) -> float:
     """Inter-process deliveries a step needs: every subscriber of every loop topic (the ESO
     reads the true state only with a live b0), /clock to the recorder and to the time source of
     every node but the plant, divided by the samples per tick."""
-    from hsv_bringup.run import START_ORDER
     from hsv_msgs_py import topics as T
-    every = int(extra[extra.index('--clock-rate') + 1]) if '--clock-rate' in extra else 100
+    clock_hz = (float(extra[extra.index('--clock-rate') + 1]) if '--clock-rate' in extra
+                else sample_rate_hz)
     excluded = set(extra[extra.index('--record-exclude') + 1].split(',')) \
         if '--record-exclude' in extra else set()
     n = 0.0
     for t in T.RECORDED:
         if t is T.CLOCK:
-            n += (len(START_ORDER) - 1) * every / 100
+            n += (len(T.ROLES) - 1) * clock_hz / sample_rate_hz
             continue
         subs = len(t.subscribers) - (t is T.TRUE_STATE)
         n += subs - (t.name in excluded)
     return n
 
 
-def graph_run(extra: list[str], duration: float = 150.0) -> tuple[float, float, float]:
+def graph_run(extra: list[str], duration: float | None = None) -> dict[str, float]:
+    """One ``hsv-run`` of the graph scenario: the whole command's wall time as seen from here,
+    and what the run wrote in its metrics.json: its duration and rate, the loop's wall time, a
+    step's, and the CPU all nodes used a step in the loop (NaN if not measured)."""
     with tempfile.TemporaryDirectory() as tmp:
+        cmd = [PY, '-m', 'hsv_bringup.run', '--quiet', '--scenario', GRAPH_SCENARIO, '--out',
+               f'{tmp}/r', *extra] + ([] if duration is None else ['--duration', str(duration)])
         t0 = time.perf_counter()
-        proc = subprocess.run([PY, '-m', 'hsv_bringup.run', '--quiet', '--duration',
-                               str(duration), '--out', f'{tmp}/r', *extra], capture_output=True,
-                              text=True, timeout=900)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
         wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise RuntimeError(proc.stderr)
-    loop = float(re.search(r'the loop alone ([\d.]+) s', proc.stderr).group(1))
-    m = re.search(r'the nodes used (\d+) µs of CPU a step', proc.stderr)
-    return wall, loop, float(m.group(1)) if m else float('nan')
+        if proc.returncode != 0:
+            raise RuntimeError(proc.stderr)
+        record = json.loads(Path(f'{tmp}/r/metrics.json').read_text())
+    run, timing = record['run'], record['timing']
+    cpu = timing['nodes_cpu_us_per_step']
+    return {'wall_s': wall, 'duration_s': run['duration_s'], 'rate_hz': run['sample_rate_hz'],
+            'loop_s': timing['loop_wall_s'], 'step_us': timing['loop_step_us'],
+            'cpu_us': math.nan if cpu is None else cpu}
 
 
 def graph_section(n: int) -> None:
@@ -334,23 +438,29 @@ def graph_section(n: int) -> None:
     from bench_rtt import measure_rtt_us
     rtt = measure_rtt_us(2000, 'events', raw=True)
     per = (rtt['cpu_ping_us'] + rtt['cpu_echo_us']) / 2 if rtt['cpu_ping_us'] else None
+    from hsv_bringup.scenario import load_scenario
+    s = load_scenario(GRAPH_SCENARIO)
     cores = len(os.sched_getaffinity(0))
-    say('\n## 3. node graph (hsv-run, nominal 150 s, backstepping, 15 000 steps)')
+    say(f'\n## 3. node graph (hsv-run, {s.name} {s.duration_s:g} s, backstepping, '
+        f'{steps_of(s) - 1} steps)')
     say(f'middleware: round trip median {rtt["median_us"]:.0f} µs; one delivery (send + receive) '
         f'costs ≈ {per:.0f} µs of CPU in a ping-pong; {cores} cores' if per else
         'CPU per delivery: n/a')
     for name, extra in CONFIGS.items():
         runs = repeat(lambda e=extra: graph_run(e), n)
-        step = [1e6 * loop / 15000 for _, loop, _ in runs]
-        cpu = [c for _, _, c in runs]        # µs of CPU a step of all nodes during the loop
+        step = [r['step_us'] for r in runs]
+        cpu = [r['cpu_us'] for r in runs]    # µs of CPU a step of all nodes during the loop
         bound = [c / cores for c in cpu]
-        d = deliveries(extra)
+        rate = runs[0]['rate_hz']
+        d = deliveries(extra, rate)
         say(f'{name}:')
-        say(f'  whole {stats([w for w, _, _ in runs])} s, loop {stats([lp for _, lp, _ in runs])}'
-            f' s (RTF {stats([150 / lp for _, lp, _ in runs])}), {stats(step)} µs/step; '
-            f'start-up + report (whole − loop) {stats([w - lp for w, lp, _ in runs])} s')
+        say(f'  whole {stats([r["wall_s"] for r in runs])} s, loop '
+            f'{stats([r["loop_s"] for r in runs])} s (RTF '
+            f'{stats([r["duration_s"] / r["loop_s"] for r in runs])}), {stats(step)} µs/step; '
+            f'start-up + report (whole − loop) {stats([r["wall_s"] - r["loop_s"] for r in runs])}'
+            ' s')
         say(f'  CPU of all nodes in the loop {stats(cpu)} µs/step → bound {stats(bound)} µs/step '
-            f'(RTF {stats([1e4 / b for b in bound])}); step / bound '
+            f'(RTF {stats([1e6 / (b * rate) for b in bound])}); step / bound '
             f'{stats([s_ / b for s_, b in zip(step, bound)])}')
         if per:
             say(f'  delivery model: {d:.1f} deliveries/step x {per:.0f} µs = {d * per:.0f} µs of '
@@ -359,9 +469,11 @@ def graph_section(n: int) -> None:
 
 def pacing_section(n: int) -> None:
     for factor in (1.0, 5.0):
-        runs = repeat(lambda f=factor: graph_run(['--real-time-factor', str(f)], 10.0), n)
-        got = [10.0 / lp for _, lp, _ in runs]
-        say(f'pacing --real-time-factor {factor:g}, 10 s run: achieved {stats(got)} '
+        runs = repeat(lambda f=factor: graph_run(['--real-time-factor', str(f)],
+                                                 PACING_DURATION_S), n)
+        got = [r['duration_s'] / r['loop_s'] for r in runs]
+        say(f'pacing --real-time-factor {factor:g}, {PACING_DURATION_S:g} s run: achieved '
+            f'{stats(got)} '
             f'(error {stats([100 * abs(g - factor) / factor for g in got])} %)')
 
 
@@ -370,13 +482,17 @@ def main() -> int:
     ap = ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--repeat', type=int, default=REPEAT, help='repeats of each figure (3)')
     ap.add_argument('--only', default='', help='comma-separated sections: loop,campaign,dask,'
-                    'graph (default all)')
+                    'graph (default all); writer: the bag-writer part of loop alone')
     args = ap.parse_args()
-    only = set(filter(None, args.only.split(','))) or {'loop', 'campaign', 'dask', 'graph'}
+    only = {x.strip() for x in args.only.split(',') if x.strip()}
+    unknown = sorted(only - set(SECTIONS))
+    if unknown:
+        ap.error(f'--only {unknown[0]!r} is not a section: allowed {", ".join(SECTIONS)}')
+    only = only or set(SECTIONS) - {'writer'}
     n = args.repeat
     say(f'# scripts/bench.sh: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at '
         f'start, each figure {n}x as min / median')
-    ref = {'kernel_us': 0.5, 'steps': 15001}
+    ref = None
     if 'loop' in only:
         ref = loop_section(n)
         writer_section(n)
@@ -384,7 +500,13 @@ def main() -> int:
         batch_section(n, ref['kernel_us'], ref['steps'])
         tuning_section()
         compile_section()
+    elif 'writer' in only:
+        writer_section(n)
     if 'campaign' in only:
+        if ref is None:                  # section 1 not run: the README's kernel figure
+            from hsv_bringup.scenario import load_scenario
+            ref = {'kernel_us': KERNEL_US_REFERENCE,
+                   'steps': steps_of(load_scenario(LOOP_SCENARIO))}
         campaign_section(n, ref['kernel_us'], ref['steps'])
     if 'dask' in only:
         dask_section(n)

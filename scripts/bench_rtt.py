@@ -2,12 +2,13 @@
 """Round-trip latency of a minimal publish -> reply between two ROS 2 processes.
 
 A ping process publishes std_msgs/Header on /bench/ping and times the echo process's copy on
-/bench/pong (RELIABLE, KEEP_ALL, VOLATILE). The first ping goes out once the ping side sees
-both directions matched, and is repeated until answered (the echo's side may match later);
-each next one is published from the callback that receives the reply. Both processes use the
-same executor: ``events`` (rclpy.experimental.EventsExecutor) or ``single`` (the default
-SingleThreadedExecutor). With ``raw=True`` the echo subscribes with ``raw=True`` and
-republishes the received CDR bytes unchanged.
+/bench/pong, both with the loop topics' QoS of the contract (RELIABLE, KEEP_ALL, VOLATILE). The
+first ping goes out once the ping side sees both directions matched, and is repeated until
+answered (the echo's side may match later); each next one is published from the callback that
+receives the reply. Both processes use the same executor: ``events``
+(rclpy.experimental.EventsExecutor) or ``single`` (the default SingleThreadedExecutor). With
+``raw=True`` the echo subscribes with ``raw=True`` and republishes the received CDR bytes
+unchanged.
 
 Usage:  python scripts/bench_rtt.py [-n 2000] [--warmup 200]     (prints numbers, no asserts)
 
@@ -17,8 +18,8 @@ From another script (this file is not in a package; put its directory on sys.pat
     from bench_rtt import measure_rtt_us
     stats = measure_rtt_us(2000, executor='events')   # {'median_us': ..., 'p90_us': ..., ...}
 
-Each measurement reserves its own ROS domain (hsv_msgs_py.rosenv.allocate_domain_id) and runs
-both processes with hsv_msgs_py.rosenv.ros_environment, i.e. on loopback/shared memory only.
+Each measurement reserves its own ROS domain (hsv_bringup.rosenv.allocate_domain_id) and runs
+both processes with hsv_bringup.rosenv.ros_environment, i.e. on loopback/shared memory only.
 The calling process never imports rclpy.
 """
 from __future__ import annotations
@@ -36,10 +37,10 @@ from typing import Any
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 try:
-    from hsv_msgs_py import rosenv
+    from hsv_bringup import rosenv
 except ImportError:  # source tree, package not installed
-    sys.path.insert(0, str(REPO_ROOT / 'src' / 'hsv_msgs_py'))
-    from hsv_msgs_py import rosenv
+    sys.path.insert(0, str(REPO_ROOT / 'src' / 'hsv_bringup'))
+    from hsv_bringup import rosenv
 
 EXECUTORS = ('events', 'single')
 PING_TOPIC = '/bench/ping'
@@ -55,10 +56,10 @@ RESULT_PREFIX = 'RESULT '
 # -- the two ROS processes ------------------------------------------------------------------
 
 def _loop_qos() -> Any:
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    """The loop topics' QoS of the contract (hsv_msgs_py.topics: reliable, keep all, volatile)."""
+    from hsv_msgs_py.topics import QOS_LOOP, qos_profile
 
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return qos_profile(QOS_LOOP)
 
 
 def _make_executor(kind: str, context: Any) -> Any:

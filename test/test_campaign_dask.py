@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from hsv_msgs_py.supervisor import Supervisor
+from hsv_bringup.supervisor import Supervisor
 
 DASK = [sys.executable, '-m', 'distributed.cli.dask_scheduler']
 WORKER = [sys.executable, '-m', 'distributed.cli.dask_worker']

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from hsv_msgs_py import rosenv
+from hsv_bringup import rosenv
 from hsv_msgs_py.status import EXIT_CONFIG
 
 REPO = Path(__file__).resolve().parents[1]
@@ -31,12 +31,12 @@ COMMANDS = {
                       "'1.5' (allowed a whole number"),
     'hsv-inspect': ('hsv_bag.inspect', ['runs/x'], ['runs/x', '--limit', 'ten'],
                     "'ten' (allowed a whole number"),
-    'hsv-replay': ('hsv_bag.replay', ['runs/x'], ['runs/x', '--rate', 'fast'],
+    'hsv-replay': ('hsv_bringup.replay', ['runs/x'], ['runs/x', '--rate', 'fast'],
                    "'fast' (allowed a number"),
     'hsv-bag-recover': ('hsv_bag.recover', ['runs/x'], [], 'arguments are required: BAG'),
-    'hsv-trim': ('hsv_plant.cli', [], ['--earth', 'round'],
+    'hsv-trim': ('hsv_design.cli', [], ['--earth', 'round'],
                  "'round' (choose from 'flat', 'spherical')"),
-    'hsv-tune-adrc': ('hsv_controller.tuning', ['--out', 'g.yaml'],
+    'hsv-tune-adrc': ('hsv_design.tuning', ['--out', 'g.yaml'],
                       ['--out', 'g.yaml', '--seed', 'x'], "'x' (allowed a whole number"),
     'bench.py': (None, [], ['--repeat', 'abc'], "'abc' (allowed a whole number"),
 }
@@ -44,7 +44,9 @@ PROG = {'hsv-reproduce': 'reproduce'}   # the name its progress lines use too
 # A semantic usage error said through the parser (parser.error) is one line as well.
 PARSER_ERRORS = [('hsv-inspect', ['runs/x', '--limit', '3'], '--limit N needs --echo'),
                  ('hsv-tune-adrc', ['--out', 'g.yaml', '--maxiter', '0'], 'must be >= 1'),
-                 ('hsv-run', ['--compression', 'lz4'], "'lz4' (choose from 'zstd', 'none')")]
+                 ('hsv-run', ['--compression', 'lz4'], "'lz4' (choose from 'zstd', 'none')"),
+                 ('bench.py', ['--only', 'loop,graf'], "--only 'graf' is not a section: "
+                  'allowed loop, writer, campaign, dask, graph')]
 
 
 @pytest.fixture(scope='module')

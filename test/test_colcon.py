@@ -89,16 +89,16 @@ def workspace(tmp_path_factory):
 
 def test_build_installs_every_package(workspace):
     ws, _env = workspace
-    assert len(PACKAGES) == 8, PACKAGES
+    assert len(PACKAGES) == 10, PACKAGES
     for pkg in PACKAGES:
         prefix = ws / 'install' / pkg
         assert (prefix / 'share' / pkg / 'package.xml').is_file(), pkg
         assert (prefix / 'share/ament_index/resource_index/packages' / pkg).is_file(), pkg
         assert (prefix / 'lib' / PY / 'site-packages' / pkg / '__init__.py').is_file(), pkg
     # the Fast DDS profile is package data (and in share/), not a file of the repository
-    assert (ws / 'install/hsv_msgs_py/lib' / PY / 'site-packages/hsv_msgs_py/config'
+    assert (ws / 'install/hsv_bringup/lib' / PY / 'site-packages/hsv_bringup/config'
             / 'fastdds_localhost.xml').is_file()
-    assert (ws / 'install/hsv_msgs_py/share/hsv_msgs_py/config/fastdds_localhost.xml').is_file()
+    assert (ws / 'install/hsv_bringup/share/hsv_bringup/config/fastdds_localhost.xml').is_file()
     assert (ws / 'install/hsv_bringup/lib/hsv_bringup/hsv-run').is_file()
 
 
@@ -107,7 +107,7 @@ def test_modules_come_from_the_install_tree(workspace):
     probe = ('import importlib, sys\n'
              f'for name in {PACKAGES!r}:\n'
              '    print(name, importlib.import_module(name).__file__)\n'
-             'from hsv_msgs_py.rosenv import fastdds_profile_path\n'
+             'from hsv_bringup.rosenv import fastdds_profile_path\n'
              'print("profile", fastdds_profile_path({}))\n')
     out = _run(_in_workspace(f"python - <<'EOF'\n{probe}EOF"), ws, env, timeout=120).stdout
     where = dict(line.split(' ', 1) for line in out.splitlines() if ' ' in line)

@@ -1,9 +1,10 @@
-"""Tests of the process supervisor (hsv_msgs_py.supervisor) and the test harness built on it,
-with the throwaway processes of _harness_nodes.py: readiness, output and message waits that
-fail with what was seen, the SIGINT -> SIGTERM -> SIGKILL phases, forked children, structured
-status, localhost-only environments, unique domains, Fast DDS files of killed nodes.
+"""Tests of the process supervisor (hsv_bringup.supervisor) and the test launcher built on it
+(hsv_testing.launch), with the throwaway processes of _harness_nodes.py: readiness, output and
+message waits that fail with what was seen, the SIGINT -> SIGTERM -> SIGKILL phases, forked
+children, structured status, localhost-only environments, unique domains, Fast DDS files of
+killed nodes.
 
-Run: PYTHONPATH=test python -m pytest -p no:cacheprovider test/test_harness.py
+Run: python -m pytest -p no:cacheprovider test/test_harness.py
 """
 from __future__ import annotations
 
@@ -15,9 +16,11 @@ from pathlib import Path
 
 import pytest
 
-from harness import Launcher, WaitTimeout
-from hsv_msgs_py import rosenv, status
-from hsv_msgs_py.supervisor import SHM_DIR, _fastdds_shm_names, describe_exit
+from hsv_bringup import rosenv
+from hsv_bringup.fastdds_shm import SHM_DIR, fastdds_shm_names
+from hsv_bringup.process import WaitTimeout, describe_exit
+from hsv_msgs_py import status
+from hsv_testing.launch import Launcher, ProbeTimeout
 
 pytestmark = pytest.mark.ros
 
@@ -43,6 +46,12 @@ def _lock_is_held(path: Path) -> bool:
     finally:
         os.close(fd)
     return False
+
+
+def _open_here(path: Path) -> bool:
+    """True if this process has ``path`` open (a domain reservation is an open, locked file)."""
+    fds = Path('/proc/self/fd')
+    return any(os.path.realpath(fds / fd) == str(path.resolve()) for fd in os.listdir(fds))
 
 
 def _is_gone(pid: int) -> bool:
@@ -74,7 +83,7 @@ def test_talker_readiness_topic_and_clean_sigint_exit(ros_launch: Launcher) -> N
 
 
 def test_child_environment_is_localhost_only(ros_launch: Launcher) -> None:
-    env = ros_launch.child_environment()
+    env = ros_launch.environment()
     assert env['ROS_DOMAIN_ID'] == str(ros_launch.domain_id)
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'   # the profile decides
     assert env['RMW_IMPLEMENTATION'] == 'rmw_fastrtps_cpp'
@@ -136,35 +145,35 @@ def test_output_wait_fails_early_when_the_process_exits(ros_launch: Launcher) ->
 def test_message_wait_fails_with_what_was_seen(ros_launch: Launcher) -> None:
     from std_msgs.msg import String
 
-    with pytest.raises(WaitTimeout, match=r'none received; publishers on the topic now: 0'):
+    with pytest.raises(ProbeTimeout, match=r'none received; publishers on the topic now: 0'):
         ros_launch.wait_for_message('/nobody_publishes', String, timeout_s=FAILING_WAIT_S)
 
     talker = ros_launch.start_module('talker', NODES, 'talker', TOPIC, TALKER_PERIOD_S)
     ros_launch.wait_for_output(talker, r'talker ready')
     ros_launch.wait_for_message(TOPIC, String)
     seen = r"received, the last: .*hello \d+.*publishers on the topic now: 1"
-    with pytest.raises(WaitTimeout, match=seen):
+    with pytest.raises(ProbeTimeout, match=seen):
         ros_launch.wait_for_message(TOPIC, String, lambda m: m.data == 'bye',
                                     timeout_s=FAILING_WAIT_S)
 
 
-def test_launcher_releases_its_domain() -> None:
-    with Launcher() as launcher:
-        domain_id = launcher.domain_id
-        assert domain_id in rosenv._held_locks
-    assert domain_id not in rosenv._held_locks
+def test_launcher_releases_its_domain(new_launcher) -> None:
+    with new_launcher() as launcher:
+        lock = rosenv.LOCK_DIR / f'{launcher.domain_id}.lock'
+        assert _lock_is_held(lock) and _open_here(lock)
+    assert not _open_here(lock)      # (another process may take the free id at once)
 
 
-def test_close_removes_shm_files_of_a_killed_node() -> None:
+def test_close_removes_shm_files_of_a_killed_node(new_launcher) -> None:
     from std_msgs.msg import String
 
-    before = _fastdds_shm_names()
-    with Launcher() as launcher:
+    before = fastdds_shm_names()
+    with new_launcher() as launcher:
         talker = launcher.start_module('talker', NODES, 'talker', TOPIC, TALKER_PERIOD_S)
         launcher.wait_for_message(TOPIC, String)  # its segments and ports exist now
         talker.signal_group(signal.SIGKILL)  # no chance to clean up after itself
         launcher.shutdown()
-        left_by_kill = {n for n in _fastdds_shm_names() - before
+        left_by_kill = {n for n in fastdds_shm_names() - before
                         if n.endswith('_el') and not _lock_is_held(SHM_DIR / n)}
         assert left_by_kill, 'expected the SIGKILL to leave Fast DDS files behind'
     dead_after_close = {n for n in left_by_kill if (SHM_DIR / n).exists()}
@@ -177,11 +186,14 @@ def _forked_child() -> int:
     return 7
 
 
-def test_forked_child_output_status_and_exit_code() -> None:
-    with Launcher() as launcher:
+def test_forked_child_output_status_and_exit_code(new_launcher) -> None:
+    with new_launcher() as launcher:
         child = launcher.start_forked('child', _forked_child)
         child.wait_for_output(r'^child says hello$')
         assert child.wait_for_status('progress')['t_s'] == 1.5
+        deadline = time.monotonic() + 10.0      # let it return: shutdown()'s SIGINT would
+        while child.returncode is None and time.monotonic() < deadline:   # interrupt it (0)
+            time.sleep(0.01)
         launcher.shutdown()
         assert child.returncode == 7
         assert os.environ.get(status.STATUS_FD_VAR) is None   # the parent is untouched

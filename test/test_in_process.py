@@ -9,21 +9,21 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from harness import _prepare_test_process_environment
 from hsv_bag.rosbag2 import open_bag
+from hsv_bringup import rosenv
+from hsv_bringup.graph import GraphOptions, node_parameters
 from hsv_bringup.offline import simulate
 from hsv_bringup.recorder import Recorder
-from hsv_bringup.run import GraphOptions, node_parameters
 from hsv_bringup.scenario import load_scenario
 from hsv_controller.node import ControllerNode
 from hsv_eso.node import EsoNode
-from hsv_msgs_py import rosenv
+from hsv_msgs_py import topics as T
 from hsv_plant.node import PlantNode
 from hsv_reference.node import ReferenceNode
 
 pytestmark = pytest.mark.ros
-NODES = {'recorder': Recorder, 'reference': ReferenceNode, 'eso': EsoNode,
-         'controller': ControllerNode, 'plant': PlantNode}
+# The node of each role, in the contract's start order (each node's name is its role, checked).
+NODES = dict(zip(T.ROLES, (Recorder, ReferenceNode, EsoNode, ControllerNode, PlantNode)))
 DEADLINE_S = 120.0
 
 
@@ -33,17 +33,18 @@ def test_nodes_built_in_one_process_give_the_offline_bag(tmp_path, controller):
     cfgs = node_parameters(scenario, controller, tmp_path / 'graph', GraphOptions())
     (tmp_path / 'graph').mkdir()
     domain = rosenv.allocate_domain_id()
-    _prepare_test_process_environment(domain)
+    rosenv.apply_ros_environment()     # before this process's first participant
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     nodes = {}
     try:
         nodes = {role: cls(cfgs[role], context=ctx) for role, cls in NODES.items()}
+        assert [n.get_name() for n in nodes.values()] == list(T.ROLES)
         executor = SingleThreadedExecutor(context=ctx)
         for node in nodes.values():
             executor.add_node(node)
         deadline = time.monotonic() + DEADLINE_S
-        recorder = nodes['recorder']
+        recorder = nodes[T.RECORDER_ROLE]
         while not recorder.complete and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
             for node in nodes.values():

@@ -24,7 +24,8 @@ from pathlib import Path
 import pytest
 
 from hsv_bag.rosbag2 import open_bag
-from hsv_msgs_py import rosenv, stop_signals
+from hsv_bringup import rosenv
+from hsv_msgs_py import stop_signals
 
 pytestmark = pytest.mark.ros
 
@@ -136,10 +137,12 @@ def test_a_stop_signal_is_a_flag_also_one_that_arrived_blocked(own_stop_signals)
 
 
 def _main_interrupted(monkeypatch, capsys, run_dir: Path, **patches) -> tuple[int, list[str]]:
-    """hsv-run's main() in this process with a Ctrl-C sent by one of ``patches``."""
+    """hsv-run's main() in this process with a Ctrl-C sent by one of ``patches`` (of the
+    node graph's steps, :mod:`hsv_bringup.graph`)."""
+    from hsv_bringup import graph
     from hsv_bringup import run as hsv_run
     for name, value in patches.items():
-        monkeypatch.setattr(hsv_run, name, value)
+        monkeypatch.setattr(graph, name, value)
     domain = rosenv.allocate_domain_id()
     try:
         code = hsv_run.main(['--duration', '60', '--out', str(run_dir), '--domain-id',
@@ -176,7 +179,7 @@ def test_ctrl_c_before_the_recorder_opened_the_bag_removes_the_run_directory(
         own_stop_signals, monkeypatch, capsys, tmp_path):
     """The nodes are started (stand-ins that stop on the supervisor's SIGINT without a bag)
     and the Ctrl-C comes right after: no bag, so no run directory."""
-    from hsv_bringup.run import GraphRun
+    from hsv_bringup.graph import GraphRun
 
     def stand_in(_role, _params):
         return lambda: time.sleep(60) or 0

@@ -12,6 +12,7 @@ loop while it runs, the messages received are the bag's, and the run still compl
 """
 from __future__ import annotations
 
+import inspect
 import json
 import re
 import socket
@@ -26,8 +27,8 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import ClientConnection, connect
 
 from hsv_bag.rosbag2 import message_definition, open_bag
-from hsv_bringup.liveview import DEFAULT_HOST, SUBPROTOCOL, LiveView
-from hsv_bringup.recording import RecorderConfig
+from hsv_bringup.liveview import SUBPROTOCOL, LiveView
+from hsv_bringup.recording import LIVE_VIEW_HOST, LIVE_VIEW_PORT, RecorderConfig
 from hsv_bringup.run import build_run_parser
 from hsv_controller.core import BACKSTEPPING_FIELDS
 from hsv_msgs_py import topics as T
@@ -244,7 +245,8 @@ def test_port_in_use_is_a_one_line_error_naming_host_and_port(live):
 
 def test_listens_on_loopback_only_by_default(live):
     # The defaults everywhere the product opens it: LiveView, the recorder, hsv-run.
-    assert DEFAULT_HOST == '127.0.0.1'
+    assert LIVE_VIEW_HOST == '127.0.0.1'
+    assert inspect.signature(LiveView).parameters['host'].default == '127.0.0.1'
     assert RecorderConfig().live_view_host == '127.0.0.1'
     assert build_run_parser().parse_args([]).live_view_host == '127.0.0.1'
     assert listening_addresses(live.port) == {'127.0.0.1'}
@@ -288,6 +290,10 @@ def test_layout_plots_existing_topics_and_the_right_fields():
         inputs = json.loads(re.search(r'export const inputs = (\[[^\]]*\])', src).group(1))
         assert all(T.contract_topic(t) is not None for t in inputs), inputs
         scripts[output] = src
+        # A named-vector field a script looks up by name is a field of one of its inputs.
+        named = {f for t in inputs for f in T.contract_topic(t).fields}
+        for field in re.findall(r'm\.name\.indexOf\("(\w+)"\)', src):
+            assert field in named, (output, field)
     fields = {'/hsv/true_state': T.TRUE_STATE_FIELDS, '/hsv/eso/estimate': T.ESTIMATE_FIELDS,
               '/hsv/measured': T.MEASURED.fields, '/hsv/fin_cmd': T.FIN_CMD.fields,
               '/hsv/controller/internals': BACKSTEPPING_FIELDS}
@@ -311,7 +317,8 @@ def test_layout_plots_existing_topics_and_the_right_fields():
                   '/foxglove_script/hsv_tracking_error.error_rad', '/hsv/fin_cmd.position[0]',
                   '/hsv/measured.position[1]', '/foxglove_script/hsv_fin_limits.upper_rad',
                   '/foxglove_script/hsv_fin_limits.lower_rad', '/hsv/eso/estimate.position[2]',
-                  '/hsv/true_state.position[10]', '/hsv/controller/internals.position[4]',
+                  '/foxglove_script/hsv_lumped_disturbance.f_radps2',
+                  '/hsv/controller/internals.position[4]',
                   '/hsv/controller/internals.position[5]'):
         assert value in plotted, value
     assert layout['globalVariables']['fin_limit_rad'] == pytest.approx(np.radians(30.0))
@@ -327,7 +334,7 @@ def test_run_serves_its_loop_live_and_still_completes(ros_launch, tmp_path):
                                   str(run_dir), '--domain-id', str(ros_launch.domain_id))
     url = ros_launch.wait_for_output(run, r'live view: (ws://\S+) ', 60.0).group(1)
     port = int(url.rsplit(':', 1)[1])
-    assert port not in (0, 8765) and url == f'ws://127.0.0.1:{port}'
+    assert port not in (0, LIVE_VIEW_PORT) and url == f'ws://127.0.0.1:{port}'
     assert listening_addresses(port) == {'127.0.0.1'}
     with client(url) as ws:
         _info, channels = handshake(ws)

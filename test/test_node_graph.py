@@ -6,6 +6,7 @@ Verifies: both controllers' graph bags equal the offline runner's bags message f
 exits on the end-of-run signal; NaN on the loop; killed and hung nodes tripping the watchdog;
 one-line start errors; run.sh's Ctrl-C, results and controller swap.
 """
+import json
 import os
 import signal
 import subprocess
@@ -15,12 +16,11 @@ from pathlib import Path
 
 import pytest
 
-from harness import Launcher
 from hsv_bag.rosbag2 import open_bag
 from hsv_bag.runbag import load_run
+from hsv_bringup.graph import NODE_MODULES, GraphOptions, node_parameters, params_file
 from hsv_bringup.offline import simulate
 from hsv_bringup.results import metrics_of
-from hsv_bringup.run import NODE_MODULES, START_ORDER, GraphOptions, node_parameters, params_file
 from hsv_bringup.scenario import load_scenario
 from hsv_msgs_py import topics as T
 
@@ -45,7 +45,7 @@ def start_graph(launch, scenario, controller, run_dir, roles=None, watchdog_s=5.
     nodes = node_parameters(scenario, controller, run_dir,
                             GraphOptions(watchdog_s=watchdog_s, **opts))
     params = params_file(nodes, run_dir)
-    for role in roles or [r for r in START_ORDER if r in nodes]:
+    for role in roles or [r for r in T.ROLES if r in nodes]:
         launch.start_module(role, NODE_MODULES[role], '--ros-args', '-r', f'__node:={role}',
                             '--params-file', str(params))
     return run_dir / 'bag'
@@ -87,14 +87,14 @@ def _cpu_hogs(seconds):
     return [subprocess.Popen([sys.executable, '-c', code]) for _ in range(os.cpu_count() or 2)]
 
 
-def test_graph_deterministic_under_cpu_load(tmp_path):
+def test_graph_deterministic_under_cpu_load(tmp_path, new_launcher):
     """Two runs, one of them with every core busy, give identical message data."""
     scenario = _scenario('disturbed', 'plant.pitch_noise_std_deg=0.01', 'plant.noise_seed=3')
     bags = []
     for i, loaded in enumerate((False, True)):
         hogs = _cpu_hogs(RUN_TIMEOUT_S) if loaded else []
         try:
-            with Launcher() as launch:
+            with new_launcher() as launch:
                 try:
                     bags.append(start_graph(launch, scenario, 'backstepping', tmp_path / str(i)))
                     launch.processes['recorder'].wait_for_status('complete', RUN_TIMEOUT_S)
@@ -237,12 +237,24 @@ def test_run_script_swaps_controller_and_prints_results(ros_launch, tmp_path):
     ros_launch.shutdown()
     assert ros_launch.exit_codes['run'] == 0
     assert 'adrc (eq. 36 standard form, gains paper' in run.output()
-    assert (tmp_path / 'run' / 'metrics.json').exists()
+    record = json.loads((tmp_path / 'run' / 'metrics.json').read_text())
+    timing = record['timing']                 # what scripts/bench.py reads of a graph run
+    assert record['run']['duration_s'] == 2.0 and timing['steps'] == 200
+    assert 0 < timing['loop_wall_s'] < timing['wall_s']
+    assert timing['loop_step_us'] == pytest.approx(1e6 * timing['loop_wall_s'] / 200)
+
+
+# The observer's b0 has no default (the run gives it): a standalone ESO gets one here.
+ESO_B0 = ['-p', 'b0.a4_radps2:=[2.8]', '-p', 'b0.live_gain_per_pa:=2.5e-05']
 
 
 @pytest.mark.parametrize('module,args,expected', [
-    ('hsv_eso.node', ['-p', 'sample_rate_hz:=3.0'],
+    ('hsv_eso.node', ['-p', 'sample_rate_hz:=3.0', *ESO_B0],
      'eso: error: parameter sample_rate_hz = 3.0 does not give a whole number of nanoseconds'),
+    ('hsv_eso.node', ['-p', 'b0.live_gain_per_pa:=2.5e-05'],
+     'eso: error: parameter b0.a4_radps2 is required: it has no default'),
+    ('hsv_plant.node', [],
+     'plant: error: parameter initial.speed_mps is required: it has no default'),
     ('hsv_controller.node', ['-p', 'law:=adrc', '-p', 'adrc.gains:=/nonexistent/gains.yaml'],
      'controller: error: gain table /nonexistent/gains.yaml: cannot read'),
     ('hsv_reference.node', ['--params-file', '/nonexistent/params.yaml'],
@@ -299,7 +311,8 @@ def test_parameters_that_cannot_change_mid_run_are_refused(ros_launch):
     nothing."""
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    eso = ros_launch.start_module('eso', 'hsv_eso.node', '--ros-args', '-r', '__node:=eso')
+    eso = ros_launch.start_module('eso', 'hsv_eso.node', '--ros-args', '-r', '__node:=eso',
+                                  *ESO_B0)
     ros_launch.wait_for_output(eso, r'\[eso\]: started', 30.0)
     probe = ros_launch.ros
     client = probe.call(lambda: probe.node.create_client(SetParameters, '/eso/set_parameters'))

@@ -144,8 +144,8 @@ def _literal(node: ast.expr, consts: dict) -> object:
 
 
 def test_every_package_is_checked():
-    assert PACKAGES == ['hsv_bag', 'hsv_bringup', 'hsv_controller', 'hsv_eso', 'hsv_msgs_py',
-                        'hsv_plant', 'hsv_reference', 'hsv_studies']
+    assert PACKAGES == ['hsv_bag', 'hsv_bringup', 'hsv_controller', 'hsv_design', 'hsv_eso',
+                        'hsv_msgs_py', 'hsv_plant', 'hsv_reference', 'hsv_studies', 'hsv_testing']
 
 
 @pytest.mark.parametrize('pkg', PACKAGES)
@@ -263,8 +263,8 @@ def test_setup_cfg_puts_console_scripts_where_ros2_run_looks(pkg):
             f'{pkg}: setup.cfg [{section}] does not install scripts to $base/lib/{pkg}')
 
 
-def test_the_fastdds_profile_is_package_data_of_hsv_msgs_py():
-    setup = _setup_call('hsv_msgs_py')
+def test_the_fastdds_profile_is_package_data_of_hsv_bringup():
+    setup = _setup_call('hsv_bringup')
     package_data = _literal(setup['package_data'], setup['__consts__'])
-    assert 'config/*.xml' in package_data['hsv_msgs_py']
-    assert (SRC / 'hsv_msgs_py' / 'hsv_msgs_py' / 'config' / 'fastdds_localhost.xml').is_file()
+    assert 'config/*.xml' in package_data['hsv_bringup']
+    assert (SRC / 'hsv_bringup' / 'hsv_bringup' / 'config' / 'fastdds_localhost.xml').is_file()

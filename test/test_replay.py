@@ -14,17 +14,18 @@ import time
 import pytest
 import yaml
 
-from harness import Launcher
-from hsv_bag.replay import EXIT_ERROR, EXIT_WAIT_TIMEOUT, eso_params_file, main
-from hsv_bag.replay_plan import ReplayOptions, plan, select_topics, wall_offset_s
 from hsv_bag.rosbag2 import BagError, open_bag
 from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY
 from hsv_bringup.offline import simulate
 from hsv_bringup.recording import RecorderConfig
-from hsv_bringup.scenario import load_scenario, node_configs
+from hsv_bringup.replay import main
+from hsv_bringup.replay_plan import ReplayOptions, plan, select_topics, wall_offset_s
+from hsv_bringup.scenario import eso_params_file, load_scenario, node_configs
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.codecs import decode_joint_state
 from hsv_msgs_py.config import flatten
+from hsv_msgs_py.status import EXIT_CONFIG, EXIT_WATCHDOG
+from hsv_testing.launch import Launcher
 
 DURATION_S = 2.0          # short runs: 201 samples at 100 Hz
 SAMPLES = 201
@@ -152,7 +153,7 @@ def test_bag_and_option_errors_exit_2_before_ros(bag, tmp_path, capsys):
              ([str(bag), '--playback-until', '0.5', '--start-offset', '1'], 'is before the start'),
              ([str(bag), '--domain-id', '500'], 'allowed 0..101')]
     for argv, needle in cases:
-        assert main(argv) == EXIT_ERROR, argv
+        assert main(argv) == EXIT_CONFIG, argv
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0] and err[0].startswith('hsv-replay: error:')
 
@@ -169,7 +170,7 @@ def _wait_exit(process, timeout_s=START_TIMEOUT_S):
 
 
 def _replay(ros_launch, name, bag_path, *args):
-    return ros_launch.start_module(name, 'hsv_bag.replay', str(bag_path), *args)
+    return ros_launch.start_module(name, 'hsv_bringup.replay', str(bag_path), *args)
 
 
 def _write_recorder_params(path, bag_out, src_bag):
@@ -300,9 +301,9 @@ def test_wait_for_subscribers_times_out_with_exit_4(ros_launch: Launcher, bag):
                      '--wait-timeout', '0.5', '--domain-id', str(ros_launch.domain_id))
     ros_launch.wait_for_output(replay, r'hsv-replay: error: no subscribers after 0.5 s',
                                START_TIMEOUT_S, stream='stderr')
-    assert _wait_exit(replay) == EXIT_WAIT_TIMEOUT
+    assert _wait_exit(replay) == EXIT_WATCHDOG
     ros_launch.shutdown()
-    ros_launch.assert_exit_codes({'replay': EXIT_WAIT_TIMEOUT})
+    ros_launch.assert_exit_codes({'replay': EXIT_WATCHDOG})
     assert 'hsv/measured has 0/1 subscribers' in replay.output('stderr')
 
 
@@ -345,7 +346,7 @@ def test_loop_count_window_pause_step_and_recorded_qos(ros_launch: Launcher, bag
 
 
 def test_recorded_qos_is_in_the_metadata_and_offered_again(bag):
-    from hsv_bag.replay_plan import load_bag
+    from hsv_bringup.replay_plan import load_bag
     loaded = load_bag(bag, ReplayOptions())
     assert loaded.qos['/hsv/measured'] == T.qos_rosbag2(T.QOS_LOOP)
     assert loaded.qos['/clock']['reliability'] == 'reliable'

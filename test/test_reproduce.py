@@ -42,7 +42,7 @@ def test_reproduce_writes_report_and_figures(tmp_path):
 
 def test_readme_results_are_the_committed_reports_numbers():
     """The README's result blocks are made from docs/results.json (reproduce.sh --readme)."""
-    from hsv_studies.reproduce import readme_blocks
+    from hsv_studies.reproduce_report import readme_blocks
     data = json.loads((REPO / 'docs' / 'results.json').read_text())
     readme = (REPO / 'README.md').read_text()
     for name, body in readme_blocks(data).items():

@@ -14,7 +14,7 @@ ROS_MODULES = {
     'hsv_msgs_py.rosnode',           # the node base class
     'hsv_plant.node', 'hsv_eso.node', 'hsv_controller.node', 'hsv_reference.node',
     'hsv_bringup.recorder', 'hsv_bringup.liveview', 'hsv_bringup.run', 'hsv_bringup.warm',
-    'hsv_bag.replay',
+    'hsv_bringup.replay',
 }
 
 

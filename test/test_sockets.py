@@ -23,9 +23,9 @@ from pathlib import Path
 
 import pytest
 
-from harness import REPO_ROOT, source_pythonpath
-from hsv_msgs_py import rosenv
+from hsv_bringup import rosenv
 
+REPO_ROOT = Path(__file__).resolve().parents[1]
 ROS_ENV_SH = REPO_ROOT / 'scripts' / 'ros_env.sh'
 RUN_TIMEOUT_S = 120.0
 SAMPLE_PERIOD_S = 0.02
@@ -143,8 +143,8 @@ def test_a_plain_rclpy_node_under_ros_env_sh_is_on_loopback(ros_launch):
     env = {k: v for k, v in os.environ.items()
            if k not in (*rosenv.REMOVED_VARIABLES, *rosenv.FIXED_VARIABLES,
                         *rosenv.PROFILE_VARIABLES, rosenv.INTERFACE_VAR)}
-    env.update(ROS_DOMAIN_ID=str(ros_launch.domain_id),
-               PYTHONPATH=os.pathsep.join(source_pythonpath()))
+    env.update(ROS_DOMAIN_ID=str(ros_launch.domain_id),         # the launcher's children's
+               PYTHONPATH=ros_launch.environment()['PYTHONPATH'])  # (test/ for the node)
     topic = 'sockets_probe'
     node = subprocess.Popen(
         ['bash', '-c', f'source {ROS_ENV_SH} && exec "$0" -m _harness_nodes talker {topic} 0.1',

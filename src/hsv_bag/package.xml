@@ -3,7 +3,7 @@
 <package format="3">
   <name>hsv_bag</name>
   <version>0.2.0</version>
-  <description>Run bags as rosbag2 writes them (MCAP with CRCs, metadata version 9), recovery, inspect and replay.</description>
+  <description>Run bags as rosbag2 writes them (MCAP with CRCs, metadata version 9), recovery and inspect.</description>
   <maintainer email="gnc@example.com">HSV GNC team</maintainer>
   <license>Apache-2.0</license>
 
@@ -16,12 +16,10 @@
        test/test_packaging.py checks the exec_depends against what the code imports (lazy
        imports count). -->
   <!-- python3-backports-zstd-pip: zstd MCAP chunks (Python >= 3.14: compression.zstd).
-       sensor_msgs, trajectory_msgs, rosgraph_msgs: hsv-replay publishes the
-       bag's messages, imported by type name (hsv_msgs_py.topics.message_class). -->
+       std_msgs, sensor_msgs, trajectory_msgs, rosgraph_msgs: named by type in inspect.py,
+       which prints the bag's messages (decoded with the contract's codecs). -->
   <exec_depend>hsv_msgs_py</exec_depend>
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
@@ -31,6 +29,7 @@
   <exec_depend>python3-backports-zstd-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>hsv_testing</test_depend>
   <test_depend>python3-mcap-pip</test_depend>
 
   <export>

@@ -12,18 +12,17 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools', 'numpy', 'pyyaml', 'rosbags', 'hsv_msgs_py', 'backports.zstd'],
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'hsv_testing']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
     description=(
-        'Run bags as rosbag2 writes them (MCAP with CRCs, metadata version 9), recovery, inspect '
-        'and replay.'
+        'Run bags as rosbag2 writes them (MCAP with CRCs, metadata version 9), recovery and '
+        'inspect.'
     ),
     license='Apache-2.0',
     entry_points={'console_scripts': [
         'hsv-inspect = hsv_bag.inspect:main',
-        'hsv-replay = hsv_bag.replay:main',
         'hsv-bag-recover = hsv_bag.recover:main',
     ]},
 )

@@ -12,20 +12,18 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=[
-        'setuptools', 'numpy', 'numba', 'scipy', 'pyyaml', 'hsv_msgs_py', 'hsv_eso', 'hsv_plant',
-        'hsv_reference',
+        'setuptools', 'numpy', 'numba', 'pyyaml', 'hsv_msgs_py',
     ],
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'hsv_testing']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
     description=(
-        'Adaptive backstepping (eqs. 21-26) and ADRC (eq. 36) pitch laws (kernels), gain tables, GA'
-        ' tuning and the controller node.'
+        'Adaptive backstepping (eqs. 21-26) and ADRC (eq. 36) pitch laws (kernels), gain tables and'
+        ' the controller node.'
     ),
     license='Apache-2.0',
     entry_points={'console_scripts': [
         'controller_node = hsv_controller.node:main',
-        'hsv-tune-adrc = hsv_controller.tuning:main',
     ]},
 )

@@ -12,7 +12,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools', 'numpy', 'numba', 'hsv_msgs_py'],
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'hsv_testing']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',

@@ -3,7 +3,7 @@
 <package format="3">
   <name>hsv_msgs_py</name>
   <version>0.2.0</version>
-  <description>Topic contract (names, standard message types, QoS, CDR codecs), validated config dataclasses, shared kernels, loopback DDS environment, node plumbing and the process supervisor of the HSV pitch autopilot.</description>
+  <description>Topic contract (names, standard message types, QoS, CDR codecs), validated config dataclasses, shared kernels, node plumbing and exit codes of the HSV pitch autopilot.</description>
   <maintainer email="gnc@example.com">HSV GNC team</maintainer>
   <license>Apache-2.0</license>
 
@@ -18,8 +18,8 @@
        test/test_packaging.py checks the exec_depends against what the code imports (lazy
        imports count). -->
   <!-- rosgraph_msgs: imported by type name (topics.message_class: /clock).
-       Its tests also import hsv_plant, which cannot be a test_depend (hsv_plant
-       depends on hsv_msgs_py: a cycle colcon refuses). -->
+       Its tests import this package, the test helpers (hsv_testing) and the libraries
+       below, no other hsv_* package. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -31,6 +31,7 @@
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>hsv_testing</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
 
   <export>

@@ -6,21 +6,19 @@ setup(
     name=package_name,
     version='0.2.0',
     packages=[package_name],
-    package_data={package_name: ['config/*.xml']},
+    package_data={package_name: []},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', ['hsv_msgs_py/config/fastdds_localhost.xml']),
     ],
     install_requires=['setuptools', 'numpy', 'numba', 'pyyaml'],
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'hsv_testing']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
     description=(
         'Topic contract (names, standard message types, QoS, CDR codecs), validated config '
-        'dataclasses, shared kernels, loopback DDS environment, node plumbing and the process '
-        'supervisor of the HSV pitch autopilot.'
+        'dataclasses, shared kernels, node plumbing and exit codes of the HSV pitch autopilot.'
     ),
     license='Apache-2.0',
     entry_points={'console_scripts': []},

@@ -3,7 +3,7 @@
 <package format="3">
   <name>hsv_plant</name>
   <version>0.2.0</version>
-  <description>Winged-cone hypersonic vehicle pitch-plane plant: kernels of eq. (1)-(2), US76 table, trim, linearisation, design schedule, hsv-trim and the plant node (owns /clock).</description>
+  <description>Winged-cone hypersonic vehicle pitch-plane plant: kernels of eq. (1)-(2), US76 table, RK4 simulator and the plant node (owns /clock).</description>
   <maintainer email="gnc@example.com">HSV GNC team</maintainer>
   <license>Apache-2.0</license>
 
@@ -15,11 +15,11 @@
        are pinned in requirements.lock): python3-ambiance-pip.
        test/test_packaging.py checks the exec_depends against what the code imports (lazy
        imports count). -->
-  <!-- hsv_reference: hsv-trim only (cli.py). python3-ambiance-pip: atmosphere.build_table
-       only (the US76 table is shipped in data/; nodes do not import ambiance).
+  <!-- python3-ambiance-pip: atmosphere.build_table only (the US76 table is shipped in data/;
+       nodes do not import ambiance). Trim, linearisation and the design schedule are in
+       hsv_design, which imports this package (never the reverse).
        rclpy comes through hsv_msgs_py.rosnode (not imported here). -->
   <exec_depend>hsv_msgs_py</exec_depend>
-  <exec_depend>hsv_reference</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
@@ -27,6 +27,7 @@
   <exec_depend>python3-ambiance-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>hsv_testing</test_depend>
   <test_depend>python3-scipy</test_depend>
 
   <export>

@@ -12,19 +12,18 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=[
-        'setuptools', 'numpy', 'numba', 'hsv_msgs_py', 'hsv_reference', 'ambiance',
+        'setuptools', 'numpy', 'numba', 'hsv_msgs_py', 'ambiance',
     ],
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'hsv_testing']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',
     description=(
         'Winged-cone hypersonic vehicle pitch-plane plant: kernels of eq. (1)-(2), US76 table, '
-        'trim, linearisation, design schedule, hsv-trim and the plant node (owns /clock).'
+        'RK4 simulator and the plant node (owns /clock).'
     ),
     license='Apache-2.0',
     entry_points={'console_scripts': [
         'plant_node = hsv_plant.node:main',
-        'hsv-trim = hsv_plant.cli:main',
     ]},
 )

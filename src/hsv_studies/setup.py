@@ -15,7 +15,7 @@ setup(
         'setuptools', 'numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'hsv_msgs_py', 'hsv_bag',
         'hsv_bringup', 'distributed',
     ],
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'hsv_testing']},
     zip_safe=False,
     maintainer='HSV GNC team',
     maintainer_email='gnc@example.com',

@@ -42,17 +42,10 @@ from hsv_bag.rosbag2 import Bag, BagError, open_bag, verify
 from hsv_bag.runbag import RUN_KEY, SCENARIO_KEY
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.codecs import decode_joint_state, decode_pitch_trajectory, stamp_of
-
-EXIT_OK = 0
-EXIT_ERROR = 2
+from hsv_msgs_py.status import EXIT_OK, ArgumentParser, command_error
 
 # JointStates whose ``name`` entries are field names with units (``position`` the values).
 NAMED_VECTOR_TOPICS = (T.TRUE_STATE.name, T.ESTIMATE.name, T.INTERNALS.name)
-
-
-def one_line(exc: BaseException) -> str:
-    lines = [line.strip() for line in str(exc).strip().splitlines() if line.strip()]
-    return lines[0] if lines else type(exc).__name__
 
 
 def format_ns(t_ns: int) -> str:
@@ -274,7 +267,6 @@ def topic_or_error(bag: Bag, name: str) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hsv_msgs_py.status import ArgumentParser
     ap = ArgumentParser(
         prog='hsv-inspect', description=__doc__.split('\n\n')[0],
         epilog='BAG: a bag directory, a run directory holding bag/, or the .mcap file. '
@@ -318,8 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
     except (BagError, ValueError, OSError) as exc:   # broken bag, malformed message, --out
-        print(f'hsv-inspect: error: {one_line(exc)}', file=sys.stderr)
-        return EXIT_ERROR
+        return command_error('hsv-inspect', exc)
     return EXIT_OK
 
 

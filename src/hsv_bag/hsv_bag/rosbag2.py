@@ -1,9 +1,10 @@
 """rosbag2 bag directories: ``metadata.yaml`` (version 9) beside one MCAP file, as Jazzy writes.
 
-A bag is a directory holding ``metadata.yaml`` and ``bag.mcap`` (:mod:`hsv_bag.mcap`): topics
-fully qualified, their ``offered_qos_profiles`` in rosbag2's YAML form (so a player can offer
-the same QoS), ``type_description_hash`` (RIHS01), ``ros_distro: jazzy`` and the run's
-``custom_data``. The message definitions and hashes come from rosbags' Jazzy typestore.
+A bag is a directory holding ``metadata.yaml`` and ``bag.mcap`` (:mod:`hsv_bag.mcap_writer`,
+:mod:`hsv_bag.mcap_reader`): topics fully qualified, their ``offered_qos_profiles`` in rosbag2's
+YAML form (so a player can offer the same QoS), ``type_description_hash`` (RIHS01),
+``ros_distro: jazzy`` and the run's ``custom_data``. The message definitions and hashes come
+from rosbags' Jazzy typestore.
 
 Crash safety (docs/bags.md): :class:`BagWriter` builds the directory under a temporary name with
 its ``metadata.yaml`` and an MCAP file holding everything but messages, and renames it into
@@ -11,13 +12,13 @@ place, so ``bag/`` never exists half made; the custom data is also in the MCAP f
 Metadata record), so the file alone can be recovered. A disk reserve (``.reserve``, grown as
 the bag grows) keeps the space to close the bag: when a write fails for lack of space the
 writer truncates the file to its last complete chunk, frees the reserve and closes. A bag whose
-writer was killed has no summary; every tool then says so and names :func:`recover`
-(``hsv-bag-recover``), which rebuilds a closed bag from every intact chunk.
+writer was killed has no summary; every tool then says so and names
+:func:`hsv_bag.recover.recover` (``hsv-bag-recover``), which rebuilds a closed bag from every
+intact chunk.
 """
 from __future__ import annotations
 
 import dataclasses
-import errno
 import functools
 import os
 import shutil
@@ -29,8 +30,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hsv_bag import mcap
-from hsv_bag.mcap import Channel, McapError, McapReader, Schema
+from hsv_bag.mcap_format import Channel, McapError, Schema
+from hsv_bag.mcap_reader import McapReader
+from hsv_bag.mcap_writer import McapWriter
 
 MCAP_NAME = 'bag.mcap'
 METADATA_NAME = 'metadata.yaml'
@@ -118,7 +120,7 @@ def metadata_yaml(topics: Sequence[BagTopic], counts: Sequence[int], start_ns: i
                              allow_unicode=True, width=100))
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + '.tmp')
     with open(tmp, 'w', encoding='utf-8') as f:
         f.write(text)
@@ -150,9 +152,9 @@ class BagWriter:
             first = self._metadata([0] * len(self.topics), 0, 0)
             # Closing rewrites it with counts and times: at most ~100 bytes more per topic.
             self._metadata_size = len(first.encode()) + 100 * len(self.topics)
-            _write_atomic(tmp / METADATA_NAME, first)
-            self._mcap = mcap.McapWriter(tmp / MCAP_NAME, schemas, self.channels,
-                                         [(CUSTOM_METADATA, self.custom_data)], compression)
+            write_atomic(tmp / METADATA_NAME, first)
+            self._mcap = McapWriter(tmp / MCAP_NAME, schemas, self.channels,
+                                    [(CUSTOM_METADATA, self.custom_data)], compression)
             self._reserve_size = 0
             self._grow_reserve(tmp / RESERVE_NAME)
             os.rename(tmp, self.path)
@@ -186,9 +188,9 @@ class BagWriter:
 
     def write_chunk(self, records: bytes, index: Mapping[int, Sequence[tuple[int, int]]],
                     start_ns: int, end_ns: int) -> None:
-        """Append one chunk (see :meth:`hsv_bag.mcap.McapWriter.add_chunk`). On a failed write
-        (disk full, I/O error) the bag is closed with what was complete and the OSError is
-        raised again."""
+        """Append one chunk (see :meth:`hsv_bag.mcap_writer.McapWriter.add_chunk`). On a failed
+        write (disk full, I/O error) the bag is closed with what was complete and the OSError
+        is raised again."""
         self._write(lambda: self._mcap.add_chunk(records, index, start_ns, end_ns))
 
     def write_chunks(self, chunks: Iterable[tuple[bytes, Mapping[int, Sequence[tuple[int, int]]],
@@ -218,8 +220,8 @@ class BagWriter:
 
     def _write_metadata(self) -> None:
         counts = [self._mcap.channel_count(c.id) for c in self.channels]
-        _write_atomic(self.path / METADATA_NAME,
-                      self._metadata(counts, self._mcap.start_time_ns, self._mcap.end_time_ns))
+        write_atomic(self.path / METADATA_NAME,
+                     self._metadata(counts, self._mcap.start_time_ns, self._mcap.end_time_ns))
 
     def close(self, custom_data: Mapping[str, str] | None = None) -> None:
         """Write the summary and the final ``metadata.yaml`` (``custom_data`` updates keys,
@@ -362,68 +364,3 @@ def verify(path: Path | str) -> Bag:
     except McapError as exc:
         raise BagError(str(exc)) from None
     return bag
-
-
-# ---------------------------------------------------------------------------------------------
-# Recovery
-
-
-@dataclasses.dataclass(frozen=True)
-class Recovered:
-    path: Path
-    chunks: int
-    messages: int
-    dropped: tuple[str, ...]
-    start_ns: int
-    end_ns: int
-
-
-def recover(path: Path | str, out: Path | str | None = None) -> Recovered:
-    """Rebuild a closed bag from every intact chunk of ``path`` into ``out`` (default
-    ``<bag>-recovered``); the original is left untouched."""
-    p = Path(path)
-    bag = p.parent if p.is_file() else (p / 'bag' if (p / 'bag').is_dir() else p)
-    source = bag / MCAP_NAME
-    if not source.is_file():
-        candidates = sorted(bag.glob('*.mcap'))
-        if not candidates:
-            raise BagError(f'{bag} holds no MCAP file to recover')
-        source = candidates[0]
-    target = Path(out) if out is not None else bag.with_name(bag.name + '-recovered')
-    if target.exists():
-        raise BagError(f'{target} exists already: choose another --out (nothing is overwritten)')
-    try:
-        found = mcap.scan(source)
-    except McapError as exc:
-        raise BagError(str(exc)) from None
-    custom = dict(next((items for name, items in found.metadata if name == CUSTOM_METADATA), {}))
-    try:
-        old = read_metadata(bag)
-        custom.update({str(k): str(v) for k, v in (old.get('custom_data') or {}).items()})
-        qos = {t['topic_metadata']['name']: t['topic_metadata'].get('offered_qos_profiles', [])
-               for t in old.get('topics_with_message_count', [])}
-    except (BagError, KeyError, TypeError):
-        qos = {}
-    target.mkdir(parents=True)
-    writer = mcap.rewrite(found, target / MCAP_NAME, 'zstd')
-    schemas = {s.id: s.name for s in found.schemas}
-    topics = []
-    for c in found.channels:
-        q = qos.get(c.topic)
-        if q is None:
-            try:
-                q = yaml.safe_load(c.metadata.get('offered_qos_profiles', '')) or []
-            except yaml.YAMLError:
-                q = []
-        topics.append(BagTopic(c.topic, schemas.get(c.schema_id, '?'), q))
-    counts = [writer.channel_count(c.id) for c in found.channels]
-    custom['hsv.recovered_from'] = str(source)
-    _write_atomic(target / METADATA_NAME,
-                  metadata_yaml(topics, counts, writer.start_time_ns, writer.end_time_ns, custom,
-                                'zstd'))
-    return Recovered(target, len(found.chunks), int(sum(counts)), tuple(found.dropped),
-                     writer.start_time_ns, writer.end_time_ns)
-
-
-def is_disk_full(exc: OSError) -> bool:
-    return exc.errno in (errno.ENOSPC, errno.EDQUOT)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from hsv_bag.mcap import MESSAGE_FIXED, MESSAGE_HEADER, OP_MESSAGE
+from hsv_bag.mcap_format import MESSAGE_FIXED, MESSAGE_HEADER, OP_MESSAGE
 from hsv_bag.rosbag2 import Bag, BagError, BagTopic, BagWriter, open_bag
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.codecs import decode_joint_state, decode_pitch_trajectory

@@ -13,12 +13,13 @@ import pytest
 import yaml
 from conftest import ADRC_INTERNALS, SAMPLES
 
-from hsv_bag.inspect import EXIT_ERROR, format_ns, main
+from hsv_bag.inspect import format_ns, main
 from hsv_bag.rosbag2 import open_bag
 from hsv_bag.runbag import load_run
-from hsv_bag.testing import BROKEN_KINDS, broken_copy
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.codecs import decode_joint_state
+from hsv_msgs_py.status import EXIT_CONFIG
+from hsv_testing.bags import BROKEN_KINDS, broken_copy
 
 N_TOPICS = len(T.RECORDED)
 REPO = Path(__file__).resolve().parents[3]
@@ -74,7 +75,7 @@ def test_echo_prints_yaml_documents_with_stamps(bag, capsys):
 
 def test_echo_of_an_unknown_topic_lists_the_topics(bag, capsys):
     code, out, err = _run([bag, '--echo', 'hsv/nope'], capsys)
-    assert code == EXIT_ERROR and out == ''
+    assert code == EXIT_CONFIG and out == ''
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "topic 'hsv/nope' is not in" in lines[0]
     assert all(T.fully_qualified(t.name) in lines[0] for t in T.RECORDED)
@@ -143,7 +144,7 @@ def test_broken_bag_is_one_line_error_exit_2(plain_bag, tmp_path, capsys, kind, 
     mode = [str(tmp_path / m) if m == 'f.csv' else m for m in mode]
     code, out, err = _run([path, *mode], capsys)
     lines = err.strip().splitlines()
-    assert code == EXIT_ERROR and out == ''
+    assert code == EXIT_CONFIG and out == ''
     assert len(lines) == 1 and lines[0].startswith('hsv-inspect: error: ') and needle in lines[0]
     assert not (tmp_path / 'f.csv').exists()        # a partial read writes nothing
 
@@ -158,7 +159,7 @@ def test_inspect_script_names_the_corrupt_chunk(plain_bag, tmp_path):
     assert needle == 'chunk 2 of 3 (log time 1-1.99 s'
     proc = subprocess.run(['bash', str(REPO / 'scripts' / 'inspect.sh'), str(path)],
                           capture_output=True, text=True, timeout=120)
-    assert proc.returncode == EXIT_ERROR and proc.stdout == ''
+    assert proc.returncode == EXIT_CONFIG and proc.stdout == ''
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith(f'hsv-inspect: error: {path / "bag.mcap"}: {needle}'), lines[0]
@@ -168,5 +169,5 @@ def test_broken_bag_in_a_process_has_no_traceback(bag, tmp_path):
     path, _ = _broken('truncated', bag, tmp_path)
     proc = subprocess.run([sys.executable, '-m', 'hsv_bag.inspect', str(path)],
                           capture_output=True, text=True, timeout=60)
-    assert proc.returncode == EXIT_ERROR
+    assert proc.returncode == EXIT_CONFIG
     assert 'Traceback' not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from hsv_bag.runbag import RunData
+from hsv_bringup.metrics import recorded_lumped_disturbance
 
 DPI = 150
 FIGURES = ('tracking', 'error', 'fin', 'disturbance', 'adaptation', 'flight')
@@ -149,9 +150,11 @@ def plot_disturbance(runs: Sequence[Plotted], colors: list[Any], out: Path) -> P
     for p, col in zip(runs, colors):
         n = len(p.run.t_s)
         f_hat = _series(p.run.estimate, 'f_hat_radps2', n)
-        f = _series(p.run.true_state, 'lumped_disturbance_radps2', n)
+        f = (recorded_lumped_disturbance(p.run.true_state, p.run.estimate)
+             if p.run.true_state and p.run.estimate else np.full(n, np.nan))
         ax.plot(p.run.t_s, f_hat, color=col, lw=1.2, label=f'ESO f̂: {p.label}')
-        ax.plot(p.run.t_s, f, color=col, lw=1.0, ls='--', label=f'true f: {p.label}')
+        ax.plot(p.run.t_s, f, color=col, lw=1.0, ls='--',
+                label=f'true f = ω̇ − b0 δ: {p.label}')
         ax_err.plot(p.run.t_s, f_hat - f, color=col, lw=1.0, label=p.label)
     ax.set_ylabel('lumped disturbance [rad/s²]')
     ax_err.set_ylabel('estimation error f̂ − f [rad/s²]')

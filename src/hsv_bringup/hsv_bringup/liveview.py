@@ -28,12 +28,11 @@ import foxglove
 from foxglove.websocket import Capability
 
 from hsv_bag.rosbag2 import message_definition
+from hsv_bringup.recording import LIVE_VIEW_HOST, LIVE_VIEW_PORT
 from hsv_msgs_py.topics import fully_qualified
 
-__all__ = ['DEFAULT_HOST', 'DEFAULT_PORT', 'SUBPROTOCOL', 'LiveView']
+__all__ = ['SUBPROTOCOL', 'LiveView']
 
-DEFAULT_HOST = '127.0.0.1'
-DEFAULT_PORT = 8765
 SUBPROTOCOL = 'foxglove.sdk.v1'
 TIME_PERIOD_S = 0.02      # the server's time is announced at most this often (wall clock)
 LINGER_S = 0.1            # at close, with a subscriber: time for the last frames to go out
@@ -46,7 +45,7 @@ class _Logger(Protocol):
 class LiveView:
     """A Foxglove WebSocket server for ``topics`` [(name, 'pkg/msg/Type'), ...]."""
 
-    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
+    def __init__(self, host: str = LIVE_VIEW_HOST, port: int = LIVE_VIEW_PORT,
                  topics: Sequence[tuple[str, str]] = (), logger: _Logger | None = None) -> None:
         self.logger = logger
         self.failures = 0

@@ -23,7 +23,13 @@ import numpy as np
 from numba import prange as numba_prange
 from numba.typed import List
 
-from hsv_bringup.metrics import DEG_PER_RAD, MetricsAcc, metrics_accumulate, metrics_init
+from hsv_bringup.metrics import (
+    DEG_PER_RAD,
+    MetricsAcc,
+    metrics_accumulate,
+    metrics_init,
+    true_lumped_disturbance,
+)
 from hsv_controller import kernels as CK
 from hsv_controller.kernels import AdrcParams, BacksteppingParams, BacksteppingState
 from hsv_eso import kernels as EK
@@ -101,6 +107,50 @@ def loop_init(lp):
     return LoopState(0, lp.initial, eso, 0.0, lp.backstepping_init, metrics_init())
 
 
+# -- the trace row of a sample: one writer per topic, each in its message's payload order ---
+@njit(inline='always')
+def _put(row, first, values):
+    """``row[first:first + len(values)] = values`` for a tuple of floats."""
+    for j in range(len(values)):
+        row[first + j] = values[j]
+
+
+@njit(inline='always')
+def _measured_row(s):
+    """``hsv/measured``: positions (pitch, applied fin), then velocities (rate, fin rate)."""
+    return s.pitch_measured_rad, s.fin_applied_rad, s.pitch_rate_measured_radps, s.fin_rate_radps
+
+
+@njit(inline='always')
+def _true_state_row(s):
+    """``hsv/true_state``: the plant sample in the order of ``TRUE_STATE_FIELDS``."""
+    return (s.speed_mps, s.flight_path_rad, s.altitude_m, s.pitch_rate_radps, s.pitch_rad,
+            s.alpha_rad, s.dynamic_pressure_pa, s.mach, s.disturbance_moment_nm,
+            s.pitch_accel_radps2, s.fin_applied_rad)
+
+
+@njit(inline='always')
+def _backstepping_row(out, bs, b0):
+    """``hsv/controller/internals`` of backstepping (``BACKSTEPPING_FIELDS``; the adaptive
+    estimates before this sample's update)."""
+    return (out.e1_rad, out.e2_radps, out.chi1_radps, out.chi1_dot_radps2, bs.eta_hat,
+            bs.gamma_hat, out.adaptive_rad, out.linear_rad, b0, out.fin_cmd_rad)
+
+
+@njit(inline='always')
+def _adrc_row(out, b0):
+    """``hsv/controller/internals`` of ADRC (``ADRC_FIELDS``)."""
+    return out.e_rad, out.e_dot_radps, out.kp_ps2, out.kd_ps, b0, out.fin_cmd_rad
+
+
+@njit(inline='always')
+def _put_internals(row, values):
+    """A law's internals, the columns it does not have NaN."""
+    _put(row, TR_INTERNALS, values)
+    for j in range(len(values), N_INTERNALS):
+        row[TR_INTERNALS + j] = np.nan
+
+
 @njit(inline='always')
 def loop_step(lp, ls, trace, env, env_every):
     """Sample ``ls.next_k`` of the loop; returns (new state, status). Writes the sample's row
@@ -111,7 +161,7 @@ def loop_step(lp, ls, trace, env, env_every):
         noise_pitch, noise_rate = lp.noise[k, 0], lp.noise[k, 1]
     else:
         noise_pitch, noise_rate = 0.0, 0.0
-    s, status = PK.plant_sample(lp.plant, lp.b0, ls.plant, noise_pitch, noise_rate)
+    s, status = PK.plant_sample(lp.plant, ls.plant, noise_pitch, noise_rate)
     if status != PK.STATUS_OK:
         return ls, status
     phi_r, phi_r_dot, phi_r_ddot = reference_sample(lp.reference, t_stamp)
@@ -135,26 +185,16 @@ def loop_step(lp, ls, trace, env, env_every):
                                       eso.f_hat_radps2, b0)
         fin = out.fin_cmd_rad
         if rows:
-            r = trace[k]
-            i = TR_INTERNALS
-            r[i], r[i + 1], r[i + 2], r[i + 3] = (out.e1_rad, out.e2_radps, out.chi1_radps,
-                                                  out.chi1_dot_radps2)
-            r[i + 4], r[i + 5], r[i + 6], r[i + 7] = (bs.eta_hat, bs.gamma_hat, out.adaptive_rad,
-                                                      out.linear_rad)
-            r[i + 8], r[i + 9] = b0, fin
+            _put_internals(trace[k], _backstepping_row(out, bs, b0))
         bs = CK.backstepping_update(lp.backstepping, bs, out)
     else:
         out = CK.adrc_command(lp.adrc, t_stamp, phi_r, phi_r_dot, x1, x2, eso.f_hat_radps2, b0)
         fin = out.fin_cmd_rad
         if rows:
-            r = trace[k]
-            i = TR_INTERNALS
-            r[i], r[i + 1], r[i + 2], r[i + 3] = out.e_rad, out.e_dot_radps, out.kp_ps2, out.kd_ps
-            r[i + 4], r[i + 5] = b0, fin
-            for j in range(6, N_INTERNALS):
-                r[i + j] = np.nan
+            _put_internals(trace[k], _adrc_row(out, b0))
     acc = metrics_accumulate(ls.acc, t_stamp, phi_r, s.pitch_rad, s.fin_applied_rad,
-                             eso.f_hat_radps2, s.lumped_disturbance_radps2,
+                             eso.f_hat_radps2,
+                             true_lumped_disturbance(s.pitch_accel_radps2, s.fin_applied_rad, b0),
                              lp.plant.fin_limit_rad, s.alpha_rad, s.mach, s.altitude_m, lp.box)
     if env.shape[0] > 0:
         w = k // env_every
@@ -163,20 +203,10 @@ def loop_step(lp, ls, trace, env, env_every):
             env[w] = e
     if rows:
         r = trace[k]
-        r[TR_MEASURED], r[TR_MEASURED + 1] = s.pitch_measured_rad, s.fin_applied_rad
-        r[TR_MEASURED + 2], r[TR_MEASURED + 3] = s.pitch_rate_measured_radps, s.fin_rate_radps
-        i = TR_TRUE
-        r[i], r[i + 1], r[i + 2], r[i + 3] = (s.speed_mps, s.flight_path_rad, s.altitude_m,
-                                              s.pitch_rate_radps)
-        r[i + 4], r[i + 5], r[i + 6], r[i + 7] = (s.pitch_rad, s.alpha_rad,
-                                                  s.dynamic_pressure_pa, s.mach)
-        r[i + 8], r[i + 9], r[i + 10] = (s.disturbance_moment_nm, s.pitch_accel_radps2,
-                                         s.lumped_disturbance_radps2)
-        r[i + 11], r[i + 12] = s.fin_applied_rad, s.b0_radps2
-        r[TR_REFERENCE], r[TR_REFERENCE + 1], r[TR_REFERENCE + 2] = phi_r, phi_r_dot, phi_r_ddot
-        i = TR_ESTIMATE
-        r[i], r[i + 1], r[i + 2], r[i + 3] = (eso.x1_hat_rad, eso.x2_hat_radps,
-                                              eso.f_hat_radps2, b0)
+        _put(r, TR_MEASURED, _measured_row(s))
+        _put(r, TR_TRUE, _true_state_row(s))
+        _put(r, TR_REFERENCE, (phi_r, phi_r_dot, phi_r_ddot))
+        _put(r, TR_ESTIMATE, (eso.x1_hat_rad, eso.x2_hat_radps, eso.f_hat_radps2, b0))
         r[TR_FIN_CMD] = fin
     plant = ls.plant
     if k < lp.final_step:
@@ -268,11 +298,10 @@ def batch_list(lps):
 # Python: configuration -> LoopParams
 
 
-def compile_loop(plant_cfg, reference_cfg, eso_cfg, controller_cfg, trim_point=None
-                 ) -> LoopParams:
+def compile_loop(plant_cfg, reference_cfg, eso_cfg, controller_cfg) -> LoopParams:
     """:class:`LoopParams` of one run from the nodes' configurations (the same ones the node
-    graph gets as ROS parameters), so both run the same numbers. ``trim_point`` may pass the
-    plant's trim in if it was solved already."""
+    graph gets as ROS parameters, the plant's initial state included), so both run the same
+    numbers."""
     from hsv_controller.adrc import compile_adrc, load_adrc_gains
     from hsv_controller.backstepping import (
         BacksteppingConfig,
@@ -291,8 +320,7 @@ def compile_loop(plant_cfg, reference_cfg, eso_cfg, controller_cfg, trim_point=N
     dt = T.seconds(period_ns)
     final = T.final_step(plant_cfg.duration_s, period_ns)
     plant = compile_plant(plant_cfg.plant, dt)
-    initial, _tp = initial_plant_state(plant_cfg.plant, plant_cfg.initial,
-                                       trim_point=trim_point)
+    initial = initial_plant_state(plant_cfg.plant, plant_cfg.initial)
     bs_cfg = (controller_cfg.backstepping if controller_cfg.law == 'backstepping'
               else BacksteppingConfig())
     if controller_cfg.law == 'adrc':

@@ -22,6 +22,12 @@ sat_duty           fraction of samples with |δ| at the fin limit (within 1e-9) 
 fhat_err_rms       sqrt(Σ (f̂ − f)² / N), ESO estimate against the true f          rad/s²
 =================  =============================================================  ==========
 
+The true f is itself a metric of the run, not a plant output: the lumped disturbance of eqs.
+(7)-(8) as the ESO (eq. 15) with its input gain b0 sees it, f = ω̇(t_k⁻) − b0(t_k) δ_k, from
+recorded physical quantities (ω̇ and the applied fin of ``hsv/true_state``) and the b0 the
+observer used (``hsv/eso/estimate``): :func:`true_lumped_disturbance`, the one kernel for the
+compiled loop, the recorded runs and the figures.
+
 Beside them: ``duration_s`` and ``samples``; ``validity`` (bits of the winged-cone fit box the
 true state left, with the first time each bound was crossed: ``outside_fit_box`` in the tables);
 ``failed`` (see :data:`FAILURE_ERROR_DEG`).
@@ -84,6 +90,15 @@ class MetricsAcc(NamedTuple):
     t_alpha_s: float            # first time outside, per bit (NaN: never)
     t_mach_s: float
     t_altitude_s: float
+
+
+@njit
+def true_lumped_disturbance(pitch_accel_radps2, fin_applied_rad, b0_radps2):
+    """f = ω̇ − b0 δ [rad/s²]: the lumped disturbance of eqs. (7)-(8) as the ESO with input
+    gain b0 sees it, from the pitch acceleration ω̇(t_k⁻) and the fin applied over
+    [t_k−1, t_k] of ``hsv/true_state`` and the b0(t_k) of ``hsv/eso/estimate``; elementwise on
+    arrays (a recorded run)."""
+    return pitch_accel_radps2 - b0_radps2 * fin_applied_rad
 
 
 @njit
@@ -179,13 +194,23 @@ def metrics_from_acc(acc: MetricsAcc, dt_s: float, broke_down: bool = False) -> 
                    samples=int(acc.n), outside_fit_box=box_times(acc), failed=bool(failed))
 
 
+def recorded_lumped_disturbance(true_state: dict[str, np.ndarray],
+                                estimate: dict[str, np.ndarray]) -> np.ndarray:
+    """The true f of every recorded sample (:func:`true_lumped_disturbance` on the arrays of
+    ``hsv/true_state`` and ``hsv/eso/estimate``, one row per sample)."""
+    return true_lumped_disturbance(*(np.ascontiguousarray(a, dtype=np.float64) for a in (
+        true_state['pitch_accel_radps2'], true_state['fin_applied_rad'],
+        estimate['b0_radps2'])))
+
+
 def compute_metrics(t_s: np.ndarray, phi_r_rad: np.ndarray, true_state: dict[str, np.ndarray],
-                    f_hat: np.ndarray, fin_limit_rad: float, dt_s: float) -> Metrics:
+                    estimate: dict[str, np.ndarray], fin_limit_rad: float,
+                    dt_s: float) -> Metrics:
     """Metrics of recorded arrays (a run read back from its bag)."""
     ts = true_state
     acc = metrics_of_arrays(*(np.ascontiguousarray(a, dtype=np.float64) for a in (
-        t_s, phi_r_rad, ts['pitch_rad'], ts['fin_applied_rad'], f_hat,
-        ts['lumped_disturbance_radps2'])), float(fin_limit_rad),
+        t_s, phi_r_rad, ts['pitch_rad'], ts['fin_applied_rad'], estimate['f_hat_radps2'],
+        recorded_lumped_disturbance(ts, estimate))), float(fin_limit_rad),
         *(np.ascontiguousarray(ts[k], dtype=np.float64)
           for k in ('alpha_rad', 'mach', 'altitude_m')), FIT_BOX)
     return metrics_from_acc(acc, dt_s)

@@ -28,6 +28,14 @@ from hsv_bringup.scenario import Scenario, loop_nodes, node_configs, parameters_
 from hsv_controller.core import INTERNALS_FIELDS, LAWS, describe_law
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import ConfigError
+from hsv_msgs_py.status import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    ArgumentParser,
+    command_error,
+    console_entry,
+)
 from hsv_plant.dynamics import status_message
 
 SEGMENT_SAMPLES = 100_000        # the loop runs in segments: progress and Ctrl-C between them
@@ -69,7 +77,7 @@ def run_trace(scenario: Scenario, controller: str,
         raise ConfigError(f'controller {controller!r} is not allowed offline: allowed '
                           + ', '.join(LAWS))
     cfgs = node_configs(scenario, controller)
-    lp = L.compile_loop(cfgs.plant, cfgs.reference, cfgs.eso, cfgs.controller, cfgs.trim_point)
+    lp = L.compile_loop(cfgs.plant, cfgs.reference, cfgs.eso, cfgs.controller)
     trace = np.zeros((lp.final_step + 1, L.N_TRACE))
     no_env = np.zeros(0)
     ls = L.loop_init(lp)
@@ -177,7 +185,6 @@ def write_run_dir(run: OfflineRun, run_dir: Path) -> str:
 
 
 def build_parser(prog: str) -> argparse.ArgumentParser:
-    from hsv_msgs_py.status import ArgumentParser
     ap = ArgumentParser(prog=prog, description=__doc__.split('\n\n')[0])
     ap.add_argument('--controller', default='backstepping', help='backstepping | adrc')
     ap.add_argument('--scenario', default='nominal', help='shipped name or path to a YAML file')
@@ -208,8 +215,7 @@ def main(argv: list[str] | None = None) -> int:
         node_configs(scenario, args.controller)          # every derived value checked first
         run_dir = prepare_run_dir(args.out, scenario.name, args.controller, 'offline')
     except (ConfigError, RunDirError, ValueError, OSError) as exc:
-        print(f'hsv-simulate: error: {exc}', file=sys.stderr)
-        return 2
+        return command_error('hsv-simulate', exc)
     start = time.perf_counter()
 
     def progress(t_s: float) -> None:
@@ -225,30 +231,25 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print('hsv-simulate: interrupted before the bag was written; nothing recorded',
               file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except OSError as exc:
-        print(f'hsv-simulate: error: writing {run_dir / "bag"}: {exc.strerror}', file=sys.stderr)
-        return 1
+        return command_error('hsv-simulate', f'writing {run_dir / "bag"}: {exc.strerror}',
+                             EXIT_FAILED)
     wall = time.perf_counter() - start
     write_run_files(run_dir, run.scenario)
     for w in run.metrics.outside_fit_box:
         print(f'hsv-simulate: warning: left the winged-cone fit box: {w}', file=sys.stderr)
     if run.failure is not None:
-        print(f'hsv-simulate: error: {run.failure}; bag closed up to t = '
-              f'{T.seconds(int(run.t_ns[-1])) if run.samples else 0:.2f} s: {bag}',
-              file=sys.stderr)
-        return 1
+        return command_error('hsv-simulate', f'{run.failure}; bag closed up to t = '
+                             f'{T.seconds(int(run.t_ns[-1])) if run.samples else 0:.2f} s: {bag}',
+                             EXIT_FAILED)
     print(f'offline run: {run.samples} samples, {scenario.duration_s:g} s simulated in '
           f'{wall:.3f} s (real-time factor {scenario.duration_s / wall:.0f})', file=sys.stderr)
     print(report(run_dir, run_data(run), run.info, run.metrics, bag))
-    return 0
+    return EXIT_OK
 
 
-
-def cli() -> None:
-    """The console entry point: :func:`main`, then exit without the interpreter's teardown."""
-    from hsv_msgs_py.status import exit_now
-    exit_now(main())
+cli = console_entry(main)
 
 
 if __name__ == '__main__':

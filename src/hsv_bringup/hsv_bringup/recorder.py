@@ -16,7 +16,8 @@
   completion, the bag's state.
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
-    import hsv_msgs_py.quiet_start  # noqa: F401
+    from hsv_msgs_py import stop_signals
+    stop_signals.defer()
 
 import signal
 import struct

@@ -12,7 +12,12 @@ from __future__ import annotations
 import dataclasses
 
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.config import ConfigError, param, validate
+from hsv_msgs_py.config import ConfigError, duration_param, param, sample_rate_param, validate
+
+# Where the live view listens unless told otherwise (hsv-run, the recorder, the server itself):
+# loopback only, on Foxglove's default port.
+LIVE_VIEW_HOST = '127.0.0.1'
+LIVE_VIEW_PORT = 8765
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,9 +57,8 @@ def parse_selection(record_topics: str, record_exclude: str, force: bool,
 @dataclasses.dataclass(frozen=True)
 class RecorderConfig:
     bag_path: str = param('', doc='output bag directory (must not exist yet)')
-    sample_rate_hz: float = param(100.0, unit='Hz', doc='loop sample rate', lo=1.0, hi=1e4)
-    duration_s: float = param(150.0, unit='s', doc='run length; the run ends after the sample '
-                              'at this time', lo=0.0, lo_open=True, hi=1e5)
+    sample_rate_hz: float = sample_rate_param()
+    duration_s: float = duration_param()
     expect_internals: bool = param(True, doc='record controller internals (false when a '
                                    "user's controller runs)")
     clock_every: int = param(1, doc='/clock ticks every N samples (as the plant)', lo=1,
@@ -78,9 +82,9 @@ class RecorderConfig:
                              'custom_data')
     live_view: bool = param(False, doc='serve the recorded topics over the Foxglove WebSocket '
                             'protocol')
-    live_view_host: str = param('127.0.0.1', doc='address the live view listens on')
-    live_view_port: int = param(8765, doc='port of the live view (0: any free port)', lo=0,
-                                hi=65535)
+    live_view_host: str = param(LIVE_VIEW_HOST, doc='address the live view listens on')
+    live_view_port: int = param(LIVE_VIEW_PORT, doc='port of the live view (0: any free port)',
+                                lo=0, hi=65535)
 
     def __post_init__(self) -> None:
         validate(self)

@@ -97,13 +97,23 @@ def metrics_of(run: RunData) -> Metrics:
                             f'no {", ".join(missing)} (recorded with --record-exclude?)')
     info = run_info_of(run)
     dt = T.seconds(run.counts['sample_time_ns'])
-    return compute_metrics(run.t_s, run.reference['phi_r_rad'], run.true_state,
-                           run.estimate['f_hat_radps2'],
+    return compute_metrics(run.t_s, run.reference['phi_r_rad'], run.true_state, run.estimate,
                            math.radians(float(info.get('fin_limit_deg', 30.0))), dt)
 
 
-def report(run_dir: Path, run: RunData, info: dict, m: Metrics, bag_path: Path) -> str:
-    """Metrics of a finished run as text; also writes metrics.json and metrics.md."""
+def write_record(run_dir: Path, info: dict, metrics: dict | None,
+                 timing: dict | None = None) -> None:
+    """``metrics.json``: the run's description, its metrics (None: the bag lacks the topics
+    they need) and, for a node-graph run, its ``timing``
+    (:meth:`hsv_bringup.graph.GraphRun.timing`)."""
+    record = {'run': info, 'metrics': metrics} | ({'timing': timing} if timing else {})
+    (run_dir / 'metrics.json').write_text(json.dumps(record, indent=2, allow_nan=True) + '\n')
+
+
+def report(run_dir: Path, run: RunData, info: dict, m: Metrics, bag_path: Path,
+           timing: dict | None = None) -> str:
+    """Metrics of a finished run as text; also writes metrics.json (:func:`write_record`)
+    and metrics.md."""
     head = [f"scenario   {info.get('scenario')}  "
             f"({disturbance_note(float(info.get('disturbance_amplitude_nm', 0.0)))}; "
             f"mass x{info.get('mass_scale')}, inertia x{info.get('inertia_scale')})",
@@ -115,7 +125,6 @@ def report(run_dir: Path, run: RunData, info: dict, m: Metrics, bag_path: Path) 
                     + '; '.join(m.outside_fit_box) + ' (the model is not trusted there)')
     table = format_table([(f"{info.get('scenario', '?')}/{info.get('controller', '?')}/"
                            f"{info.get('source', '?')}", m)])
-    (run_dir / 'metrics.json').write_text(json.dumps({'run': info, 'metrics': m.as_dict()},
-                                                     indent=2, allow_nan=True) + '\n')
+    write_record(run_dir, info, m.as_dict(), timing)
     (run_dir / 'metrics.md').write_text('\n'.join(head) + '\n\n' + table + '\n')
     return '\n'.join(head) + '\n\n' + table

@@ -13,6 +13,7 @@ import dataclasses
 import functools
 import math
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -20,24 +21,25 @@ import yaml
 from hsv_controller.adrc import AdrcConfig
 from hsv_controller.backstepping import BacksteppingConfig
 from hsv_controller.core import LAWS, ControllerNodeConfig
+from hsv_design.initial import InitialCondition, initial_state
+from hsv_design.schedule import DesignConfig, DesignSchedule
+from hsv_design.trim import TrimPoint
 from hsv_eso.core import EsoNodeConfig
 from hsv_eso.eso import EsoConfig
 from hsv_msgs_py.config import (
     ConfigError,
+    duration_param,
     flatten,
     from_mapping,
     param,
     parse_override,
     read_named_yaml,
-    shipped_names,
+    sample_rate_param,
     to_mapping,
     validate,
 )
 from hsv_plant.core import PlantNodeConfig
 from hsv_plant.dynamics import PlantConfig
-from hsv_plant.schedule import DesignConfig, DesignSchedule
-from hsv_plant.simulator import InitialCondition
-from hsv_plant.trim import TrimPoint, trim
 from hsv_reference.core import ReferenceNodeConfig
 from hsv_reference.profiles import ReferenceConfig, make_profile
 
@@ -56,10 +58,8 @@ class ControllersConfig:
 class Scenario:
     name: str = param('custom', doc='scenario name (shown in results)')
     description: str = param('', doc='one line on what the scenario is for')
-    duration_s: float = param(150.0, unit='s', doc='simulated time', lo=0.0, lo_open=True,
-                              hi=1e5)
-    sample_rate_hz: float = param(100.0, unit='Hz', doc='loop rate (paper: 100)', lo=1.0,
-                                  hi=1e4)
+    duration_s: float = duration_param()
+    sample_rate_hz: float = sample_rate_param()       # the paper's: 100 Hz
     initial: InitialCondition = param(InitialCondition(), doc='initial flight condition')
     plant: PlantConfig = param(PlantConfig(), doc='vehicle, uncertainty, disturbance, noise')
     design: DesignConfig = param(DesignConfig(), doc='design points and b0 source')
@@ -74,10 +74,6 @@ class Scenario:
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(to_mapping(self), sort_keys=False)
-
-
-def scenario_names() -> list[str]:
-    return shipped_names('hsv_bringup', 'scenarios')
 
 
 def _read_yaml(name_or_path: str) -> tuple[dict[str, Any], str]:
@@ -161,19 +157,12 @@ class NodeConfigs:
 
 def plant_trim(s: Scenario) -> TrimPoint | None:
     """The plant's trim for its own mass and inertia (None when the start is not trimmed)."""
-    ic = s.initial
-    if not ic.trim:
-        return None
-    return trim(ic.altitude_m, ic.speed_mps, ic.flight_path_rad, earth=s.plant.earth,
-                mass_scale=s.plant.mass_scale, inertia_scale=s.plant.inertia_scale)
+    return initial_state(s.plant, s.initial)[1]
 
 
 def initial_pitch_rad(s: Scenario, tp: TrimPoint | None = None) -> float:
     """φ0: the plant's initial pitch (its own trim for its mass and inertia when trimmed)."""
-    tp = tp if tp is not None else plant_trim(s)
-    if tp is None:
-        return s.initial.flight_path_rad + s.initial.alpha_rad
-    return tp.pitch_rad
+    return initial_state(s.plant, s.initial, trim_point=tp)[0].pitch_rad
 
 
 @functools.lru_cache(maxsize=32)
@@ -190,13 +179,15 @@ def node_configs(s: Scenario, controller: str) -> NodeConfigs:
     if controller not in CONTROLLERS:
         raise ConfigError(f'controller {controller!r} is not allowed: allowed '
                           + ', '.join(CONTROLLERS))
-    tp = plant_trim(s)
-    phi0 = initial_pitch_rad(s, tp)
+    initial, tp = initial_state(s.plant, s.initial)     # the run's trim, solved once
+    phi0 = initial.pitch_rad
     schedule = design_schedule(s.design, s.reference, s.plant.earth)
     b0 = schedule.b0_config()
+    eso = EsoNodeConfig(sample_rate_hz=s.sample_rate_hz, eso=s.eso, b0=b0)
     # With controller 'none' the user's controller announces the role 'controller' itself.
     plant = PlantNodeConfig(sample_rate_hz=s.sample_rate_hz, duration_s=s.duration_s,
-                            initial=s.initial, plant=s.plant, b0=b0)
+                            initial=initial, plant=s.plant,
+                            true_state_subscribers=1 + eso.reads_true_state)  # recorder (+ ESO)
     ctrl = None if controller == 'none' else ControllerNodeConfig(
         sample_rate_hz=s.sample_rate_hz, law=controller, backstepping=s.controller.backstepping,
         adrc=s.controller.adrc)
@@ -205,7 +196,7 @@ def node_configs(s: Scenario, controller: str) -> NodeConfigs:
                                                      duration_s=s.duration_s,
                                                      reference=s.reference,
                                                      initial_pitch_rad=phi0),
-                       eso=EsoNodeConfig(sample_rate_hz=s.sample_rate_hz, eso=s.eso, b0=b0),
+                       eso=eso,
                        controller=ctrl, initial_pitch_rad=phi0, schedule=schedule,
                        trim_point=tp)
 
@@ -228,6 +219,31 @@ def parameters_yaml(nodes: dict[str, Any]) -> str:
     doc = {f'/{role}': {'ros__parameters': {'use_sim_time': True, **flatten(cfg)}}
            for role, cfg in nodes.items()}
     return yaml.safe_dump(doc, sort_keys=False)
+
+
+def eso_params_file(bag: Path | str, path: Path | str, node_name: str | None = None) -> Path:
+    """Write the ROS parameter file of a live ESO node (named ``node_name``, default the ESO's
+    role) for the run in ``bag``: the ESO's parameters as the run's nodes had them, read back
+    from :func:`parameters_yaml`'s copy in the bag (custom_data ``PARAMS_KEY``). Raises
+    BagError when the bag holds none."""
+    from hsv_bag.rosbag2 import BagError, open_bag
+    from hsv_bag.runbag import PARAMS_KEY
+    from hsv_msgs_py import topics as T
+
+    b = open_bag(bag)
+    text = b.custom_data.get(PARAMS_KEY, '')
+    try:
+        params = (yaml.safe_load(text) or {}).get(f'/{T.ESO_ROLE}', {}).get('ros__parameters')
+    except (yaml.YAMLError, AttributeError):
+        params = None
+    if not params:
+        raise BagError(f'{b.path} has no ESO parameters in its custom_data ({PARAMS_KEY}): '
+                       'cannot configure a live ESO for it')
+    doc = {f'/{node_name or T.ESO_ROLE}': {'ros__parameters': {**params, 'use_sim_time': True}}}
+    out = Path(path)
+    out.write_text(f'# ESO parameters for a live re-estimation of {b.path} (hsv-replay).\n'
+                   + yaml.safe_dump(doc, sort_keys=False))
+    return out
 
 
 def loop_nodes(cfgs: NodeConfigs) -> dict[str, Any]:

@@ -17,13 +17,15 @@ def warm() -> float:
 
     import numpy as np
 
-    from hsv_bag import mcap
+    from hsv_bag.mcap_scan import scan_messages
+    from hsv_bringup.graph import GraphOptions, node_parameters, warm_kernels
     from hsv_bringup.loop import batch_list, compile_loop, run_batch
+    from hsv_bringup.metrics import true_lumped_disturbance
     from hsv_bringup.offline import run_trace
-    from hsv_bringup.run import GraphOptions, node_parameters, warm_kernels
     from hsv_bringup.scenario import load_scenario, node_configs
 
-    mcap.scan_messages(np.zeros(0, np.uint8), np.zeros(256, np.bool_))    # the bag reader
+    scan_messages(np.zeros(0, np.uint8), np.zeros(256, np.bool_))    # the bag reader
+    true_lumped_disturbance(*(np.zeros(1),) * 3)         # the metrics' f of a recorded run
     scenario = load_scenario('nominal', ['duration_s=0.05'])
     for controller in ('backstepping', 'adrc'):
         warm_kernels(node_parameters(scenario, controller, Path('warm'), GraphOptions()))

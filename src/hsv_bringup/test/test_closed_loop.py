@@ -12,6 +12,7 @@ import pytest
 
 from hsv_bag.rosbag2 import open_bag
 from hsv_bag.runbag import load_run
+from hsv_bringup.metrics import recorded_lumped_disturbance
 from hsv_bringup.offline import LoopFailure, simulate
 from hsv_bringup.results import metrics_of
 from hsv_bringup.scenario import load_scenario
@@ -59,7 +60,8 @@ def test_tracking_error_bounded(runs, scenario, controller, bound_deg):
 def test_eso_tracks_true_lumped_disturbance(runs, controller):
     run = runs['disturbed', controller]
     keep = run.t_s > SETTLE_S
-    err = run.estimate['f_hat_radps2'][keep] - run.true_state['lumped_disturbance_radps2'][keep]
+    f = recorded_lumped_disturbance(run.true_state, run.estimate)
+    err = run.estimate['f_hat_radps2'][keep] - f[keep]
     rms = float(np.sqrt(np.mean(err ** 2)))
     assert rms < FHAT_RMS_BOUND, f'RMS(f̂ − f) = {rms:.4f} rad/s² (bound {FHAT_RMS_BOUND:.4f})'
     # and the estimate is not trivially zero: it carries the disturbance

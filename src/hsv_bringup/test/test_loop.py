@@ -47,7 +47,7 @@ def _same(a, b) -> bool:
 def _lp(name='disturbed', controller='backstepping', extra=()):
     s = load_scenario(name, [f'duration_s={DURATION_S}', *extra])
     c = node_configs(s, controller)
-    return s, c, L.compile_loop(c.plant, c.reference, c.eso, c.controller, c.trim_point)
+    return s, c, L.compile_loop(c.plant, c.reference, c.eso, c.controller)
 
 
 def _trace(lp, k_stop=None):
@@ -93,10 +93,10 @@ def test_compiled_loop_equals_the_nodes_cores_sample_by_sample(controller, extra
                           s.fin_applied_rad, s.dynamic_pressure_pa)
         out = ctrl.on_sample(t_ns, *r, s.pitch_measured_rad, s.pitch_rate_measured_radps, *e)
         row = tr[k]
-        assert tuple(row[L.TR_TRUE:L.TR_TRUE + 13]) == tuple(getattr(s, f)
-                                                             for f in T.TRUE_STATE_FIELDS)
-        assert tuple(row[L.TR_REFERENCE:L.TR_REFERENCE + 3]) == tuple(r)
-        assert tuple(row[L.TR_ESTIMATE:L.TR_ESTIMATE + 4]) == tuple(e)
+        assert tuple(row[L.TR_TRUE:L.TR_REFERENCE]) == tuple(getattr(s, f)
+                                                            for f in T.TRUE_STATE_FIELDS)
+        assert tuple(row[L.TR_REFERENCE:L.TR_ESTIMATE]) == tuple(r)
+        assert tuple(row[L.TR_ESTIMATE:L.TR_FIN_CMD]) == tuple(e)
         assert row[L.TR_FIN_CMD] == out.fin_cmd_rad
         assert tuple(row[L.TR_INTERNALS:L.TR_INTERNALS + len(out.internals)]) == out.internals
         if k < lp.final_step:
@@ -131,19 +131,25 @@ def test_metrics_accumulated_in_the_loop_equal_the_metrics_of_the_bag(tmp_path):
 @pytest.mark.parametrize('b0_source', ['schedule', 'live'])
 def test_one_time_base_for_every_stamped_value(tmp_path, b0_source):
     """Sample k has one time, topics.seconds(k T_ns), in the plant, the reference, the ESO,
-    the controller and the metrics: b0 on hsv/true_state (the plant's, scoring f) equals b0
-    on hsv/eso/estimate (the observer's) bit for bit at every sample of a recorded 150 s run
-    (with the plant on k · T they differed in the last bit at 1300 of the 15 001 samples)."""
+    the controller and the metrics: b0 on hsv/eso/estimate (the observer's, which also scores
+    f) is the design's b0 at exactly the stamp's time (live: at the recorded q̄) bit for bit at
+    every sample of a recorded 150 s run, and the law used the same (with the plant on k · T
+    its b0 differed from the observer's in the last bit at 1300 of the 15 001 samples)."""
+    from hsv_msgs_py.b0 import compile_b0
+    from hsv_msgs_py.kernels import b0_radps2
     s = load_scenario('disturbed', [f'design.b0_source={b0_source}'])
     write_bag(run_trace(s, 'adrc'), tmp_path / 'bag')
     run = load_run(tmp_path / 'bag')
     assert len(run.t_s) == 15_001
     assert np.array_equal(run.t_s, [T.seconds(k * run.counts['sample_time_ns'])
                                     for k in range(15_001)])
-    true_b0, estimate_b0 = run.true_state['b0_radps2'], run.estimate['b0_radps2']
-    assert np.array_equal(true_b0, estimate_b0), (
-        f'{int(np.sum(true_b0 != estimate_b0))} samples differ, the first at '
-        f't = {run.t_s[np.argmax(true_b0 != estimate_b0)]!r} s')
+    table = compile_b0(node_configs(s, 'adrc').eso.b0)
+    want = np.array([b0_radps2(table, t, q) for t, q in
+                     zip(run.t_s.tolist(), run.true_state['dynamic_pressure_pa'].tolist())])
+    estimate_b0 = run.estimate['b0_radps2']
+    assert np.array_equal(estimate_b0, want), (
+        f'{int(np.sum(want != estimate_b0))} samples differ, the first at '
+        f't = {run.t_s[np.argmax(want != estimate_b0)]!r} s')
     assert np.array_equal(run.internals['b0_radps2'], estimate_b0)
 
 
@@ -171,6 +177,40 @@ def test_metrics_kernels_equal_their_py_func():
     assert _same(acc, acc_p)
     assert a.box_mask == 7 and not math.isnan(a.t_alpha_s)
     assert acc.saturated == 3                  # |0.3| beyond the 0.2 limit
+
+
+def test_true_lumped_disturbance_is_omega_dot_minus_b0_fin_on_samples_and_arrays():
+    """The metric's truth f = ω̇ − b0 δ (eqs. 7-8 as the ESO sees it): one kernel, the same
+    floats compiled and as Python, a sample at a time (the loop) and on arrays (a bag)."""
+    from hsv_bringup.metrics import recorded_lumped_disturbance, true_lumped_disturbance
+    rng = np.random.default_rng(5)
+    accel, fin, b0 = rng.normal(0.0, 0.2, 300), rng.uniform(-0.5, 0.5, 300), rng.uniform(1, 4, 300)
+    f = true_lumped_disturbance(accel, fin, b0)
+    assert np.array_equal(f, true_lumped_disturbance.py_func(accel, fin, b0))
+    assert f.tolist() == [true_lumped_disturbance(a, d, b) for a, d, b in zip(accel, fin, b0)]
+    assert f.tolist() == [a - b * d for a, d, b in zip(accel.tolist(), fin.tolist(), b0.tolist())]
+    assert np.array_equal(recorded_lumped_disturbance(
+        {'pitch_accel_radps2': accel, 'fin_applied_rad': fin}, {'b0_radps2': b0}), f)
+    assert true_lumped_disturbance(0.3, 0.0, 2.8) == 0.3     # no fin: f is ω̇ itself
+
+
+def test_with_the_live_nominal_b0_f_is_the_pitch_acceleration_without_the_fin():
+    """Physics of the metric: C_M is affine in the fin with slope c_e, so b0 = a4 = q̄ S c̄ c_e
+    / J_z of a nominal plant removes the whole fin moment, f = ω̇(δ = 0) (M_gz included)."""
+    from hsv_bringup.metrics import true_lumped_disturbance
+    from hsv_design.linearize import fin_effectiveness_radps2
+    from hsv_plant.dynamics import PlantConfig, state_derivative
+    from hsv_plant.simulator import PlantSimulator
+    sim = PlantSimulator(PlantConfig(disturbance_amplitude_nm=1.5e6), 0.01,
+                         (4590.0, 0.0, 0.0, math.radians(3.3), 33_528.0))
+    for _ in range(50):
+        sim.step(0.01)
+    s = sim.sample()
+    f = true_lumped_disturbance(s.pitch_accel_radps2, s.fin_applied_rad,
+                                fin_effectiveness_radps2(s.dynamic_pressure_pa))
+    no_fin = state_derivative(s.t_s, sim.state, 0.0, sim.params)[2]
+    assert f == pytest.approx(no_fin, rel=1e-10, abs=1e-13)   # rounding of ω̇ only
+    assert abs(s.pitch_accel_radps2 - no_fin) > 1e-3            # the fin moment was there
 
 
 def test_metric_definitions_by_hand():
@@ -203,7 +243,7 @@ def test_batch_metrics_equal_the_offline_runners_exactly():
                                         f'plant.inertia_scale={j}'])
         c = node_configs(s, ctrl)
         runs.append((run_trace(s, ctrl), L.compile_loop(c.plant, c.reference, c.eso,
-                                                        c.controller, c.trim_point)))
+                                                        c.controller)))
     lps = [lp for _r, lp in runs]
     accs, status, done, env = L.run_batch(L.batch_list(lps), 100, 21)
     assert list(status) == [0, 0, 0] and list(done) == [lp.final_step + 1 for lp in lps]
@@ -240,19 +280,59 @@ def test_acc_rows_round_trip():
 
 
 LOOP_KERNELS_COMPARED = {'loop_step', 'loop_init', 'run_loop', '_acc_row', 'run_batch',
-                         '_list_of', '_push'}
+                         '_list_of', '_push', '_put', '_put_internals', '_measured_row',
+                         '_true_state_row', '_backstepping_row', '_adrc_row'}
+
+
+def _distinct(cls, start=0.25):
+    """An instance of the NamedTuple ``cls`` whose every float field holds its own value."""
+    hints = cls.__annotations__
+    return cls(**{f: i if hints[f] in (int, 'int') else start + i
+                  for i, f in enumerate(cls._fields)})
+
+
+def test_the_trace_row_writers_write_each_topic_in_its_payload_order():
+    """The writers loop_step inlines (one per topic) equal their py_func, put every value of
+    the plant's sample in the column the contract names, and pad a law's internals with NaN."""
+    from hsv_controller.kernels import AdrcOutput, BacksteppingOutput, BacksteppingState
+    from hsv_plant.kernels import PlantSample
+
+    s = _distinct(PlantSample)
+    for writer, columns in ((L._measured_row, L.MEASURED_COLUMNS),
+                            (L._true_state_row, L.TRUE_STATE_COLUMNS)):
+        assert writer(s) == writer.py_func(s) == tuple(getattr(s, c) for c in columns)
+    bs_out, bs, adrc_out = (_distinct(BacksteppingOutput), _distinct(BacksteppingState, 100.25),
+                            _distinct(AdrcOutput))
+    b0 = 1000.5
+    for writer, args in ((L._backstepping_row, (bs_out, bs, b0)), (L._adrc_row, (adrc_out, b0))):
+        values = writer(*args)
+        assert values == writer.py_func(*args) and len(set(values)) == len(values)
+        assert values[-2:] == (b0, args[0].fin_cmd_rad)        # ..., b0_radps2, fin_unsat_rad
+        rows = np.zeros((2, L.N_TRACE))
+        L._put_internals(rows[0], values)
+        L._put_internals.py_func(rows[1], values)
+        assert np.array_equal(rows[0], rows[1], equal_nan=True)
+        internals = rows[0, L.TR_INTERNALS:]
+        assert tuple(internals[:len(values)]) == values and not rows[0, :L.TR_INTERNALS].any()
+        assert np.isnan(internals[len(values):]).all()
+    row_c, row_p = np.zeros(L.N_TRACE), np.zeros(L.N_TRACE)
+    L._put(row_c, L.TR_REFERENCE, (1.0, 2.0, 3.0))
+    L._put.py_func(row_p, L.TR_REFERENCE, (1.0, 2.0, 3.0))
+    assert np.array_equal(row_c, row_p) and row_c.sum() == 6.0
+    assert tuple(row_c[L.TR_REFERENCE:L.TR_ESTIMATE]) == (1.0, 2.0, 3.0)
 
 
 def test_every_loop_and_metrics_kernel_is_compared_with_its_py_func():
     from hsv_bringup import metrics as M
-    from hsv_msgs_py.kernel_testing import kernels_of
+    from hsv_testing.kernels import kernels_of
     assert kernels_of(L) == LOOP_KERNELS_COMPARED
     assert kernels_of(M) == {'metrics_init', 'metrics_accumulate', 'metrics_values',
-                             'metrics_of_arrays'}      # test_metrics_kernels_equal_their_py_func
+                             'metrics_of_arrays', 'true_lumped_disturbance'}
+    # (test_metrics_kernels_equal_their_py_func)
 
 
 def test_run_loop_run_batch_and_the_batch_list_equal_their_py_func():
-    from hsv_msgs_py.kernel_testing import result_difference
+    from hsv_testing.kernels import result_difference
     runs = [_lp(controller=c, extra=['duration_s=0.5', 'plant.pitch_noise_std_deg=0.01'])[2]
             for c in ('backstepping', 'adrc')]
     lp = runs[0]

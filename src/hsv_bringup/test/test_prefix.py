@@ -16,12 +16,8 @@ import pytest
 from hsv_bringup.loop import TRACE_COLUMNS
 from hsv_bringup.offline import run_trace
 from hsv_bringup.scenario import load_scenario, node_configs
+from hsv_testing.printed import DISTURBED_A4, assert_all_printed
 
-# a4 of the 'disturbed' design schedule rounded to 4 decimals (issue text; its 100 s value
-# 2.0913 is quoted one unit higher than our integration's 2.09124): half a unit of the 4th
-# decimal.
-DISTURBED_A4_ABS_TOL = 5e-4
-DISTURBED_A4 = (2.8166, 2.4400, 2.0703, 1.7366, 1.4569, 2.0912, 3.3101)
 # The plant's own trim pitch with mass ×1.2 (docs/figures/disturbed/metrics.json), printed
 # with 3 decimals.
 PLANT_PITCH_DEG = 3.961
@@ -32,15 +28,16 @@ def test_disturbed_schedule_is_the_nominal_design():
     cfgs = node_configs(load_scenario('disturbed'), 'adrc')
     a4 = cfgs.eso.b0.a4_radps2
     print('\ndisturbed b0 a4: ' + ', '.join(f'{v:.6f}' for v in a4))
-    assert tuple(round(v, 4) for v in a4) == pytest.approx(DISTURBED_A4,
-                                                           abs=DISTURBED_A4_ABS_TOL)
+    assert_all_printed(a4, DISTURBED_A4)
     assert cfgs.eso.b0.feature_times_s == (0.0, 35.0, 45.0, 55.0, 75.0, 100.0, 150.0)
-    # The same b0 for the observer and for the plant's report of the lumped disturbance.
-    assert cfgs.plant.b0 == cfgs.eso.b0
-    # The plant starts at its own trim, not at the nominal one.
+    # The plant gets no b0 (the metric's f takes the observer's from its estimate).
+    assert not hasattr(cfgs.plant, 'b0')
+    # The plant starts at its own trim, not at the nominal one, given to it as its state.
     assert math.degrees(cfgs.initial_pitch_rad) == pytest.approx(PLANT_PITCH_DEG,
                                                                  abs=PLANT_PITCH_ABS_TOL_DEG)
     assert cfgs.trim_point.mass_scale == 1.2 and cfgs.trim_point.inertia_scale == 0.8
+    assert cfgs.plant.initial.pitch_rad == cfgs.initial_pitch_rad
+    assert cfgs.plant.initial.fin_rad == cfgs.trim_point.fin_rad
     assert cfgs.reference.initial_pitch_rad == cfgs.initial_pitch_rad
     # A nominal plant with the same design gets the same schedule.
     nominal = node_configs(load_scenario('disturbed', ['plant.mass_scale=1.0',

@@ -15,7 +15,7 @@ from hsv_controller import kernels as K
 from hsv_controller.adrc import AdrcConfig, compile_adrc, load_adrc_gains
 from hsv_controller.backstepping import BacksteppingConfig, backstepping_init, compile_backstepping
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.config import param, validate
+from hsv_msgs_py.config import param, sample_rate_param, validate
 
 LAWS = ('backstepping', 'adrc')
 
@@ -30,7 +30,7 @@ INTERNALS_FIELDS = {'backstepping': BACKSTEPPING_FIELDS, 'adrc': ADRC_FIELDS}
 class ControllerNodeConfig:
     """What the controller node needs (ROS parameters of node ``controller``)."""
 
-    sample_rate_hz: float = param(100.0, unit='Hz', doc='loop sample rate', lo=1.0, hi=1e4)
+    sample_rate_hz: float = sample_rate_param()
     law: str = param('backstepping', doc='control law', choices=LAWS)
     backstepping: BacksteppingConfig = param(BacksteppingConfig(), doc='eqs. (21)-(26)')
     adrc: AdrcConfig = param(AdrcConfig(), doc='eq. (36)')

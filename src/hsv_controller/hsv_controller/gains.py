@@ -18,7 +18,7 @@ fin radians per radian (per rad/s) of error.
 
 Shipped tables (``hsv_controller/gains/``): ``paper`` = paper_table1.yaml (Table 1 verbatim),
 ``tuned`` = tuned_winged_cone.yaml (``hsv-tune-adrc`` on our winged-cone model, see
-:mod:`hsv_controller.tuning`).
+:mod:`hsv_design.tuning`).
 """
 from __future__ import annotations
 

@@ -6,7 +6,8 @@ Outputs stamped t_k: ``hsv/fin_cmd`` (for [t_k, t_k+1]) and ``hsv/controller/int
 Parameter ``law`` selects the law; both run through :class:`~hsv_controller.core.ControllerCore`.
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
-    import hsv_msgs_py.quiet_start  # noqa: F401
+    from hsv_msgs_py import stop_signals
+    stop_signals.defer()
 
 import sys
 

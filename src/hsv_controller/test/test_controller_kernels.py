@@ -6,8 +6,7 @@ edge inputs: backstepping's 'printed' and 'proof' laws on both signs of χ̇1 �
 exact and Euler updates with and without projection, an escape of γ̂ inside a sample
 (denominator <= 0 → inf, then the projection's clip), η̂ reaching eta_hat_max inside a sample
 and starting at it; ADRC standard and printed forms at times before, inside, at and after the
-gain table and with a one-point table; the tuner's loop step (first sample, saturation), its
-step metrics (normal, saturated, diverged) and a population's costs.
+gain table and with a one-point table. (The tuner's kernels are hsv_design's.)
 """
 from __future__ import annotations
 
@@ -21,10 +20,8 @@ from hsv_controller.adrc import compile_adrc
 from hsv_controller.backstepping import BacksteppingConfig, compile_backstepping
 from hsv_controller.gains import GainTable, load_gain_table
 from hsv_controller.kernels import BacksteppingState
-from hsv_controller.tuning import DIVERGED_COST, DIVERGED_RATIO, PitchModel, prepare
-from hsv_eso.kernels import EsoState
-from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func, case_registry
-from hsv_msgs_py.kernel_testing import kernels_of as _kernels
+from hsv_testing.kernels import assert_compiled_equals_py_func, case_registry
+from hsv_testing.kernels import kernels_of as _kernels
 
 # No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
 # .py_func, so the two agree bit for bit (hsv_msgs_py.kernels docstring); the brief's bound is
@@ -153,70 +150,6 @@ def _():
                             ('one point', ONE_POINT))]
 
 
-DESIGN = PitchModel(a1=-0.05997641447900182, a2=0.32641693176965914, a4=2.81658113319858,
-                    a5=0.0, a6=0.037083460081406686)
-LATE = PitchModel(a1=-0.0748, a2=0.376, a4=3.31, a5=-2.14e-6, a6=0.0461, a3=0.1, a7=0.02)
-PREPARED = {'design': prepare(DESIGN), 'late, a3 a7': prepare(LATE)}
-
-
-def _loop_args(p, kp, kd, ref, x, eso, u_prev, first):
-    return (p.phi, p.gam, p.eso_gains, p.b0, kp, kd, ref, *x, eso, u_prev, first, p.limit_rad)
-
-
-@cases('tuning_loop_step')
-def _():
-    out = []
-    eso0 = EsoState(0.0, 0.0, 0.0, 0.0, 0.0, 0)
-    eso1 = EsoState(1e-3, 2e-3, -0.05, 0.01, 9e-4, 7)
-    for name, p in PREPARED.items():
-        out += [(f'{name}, first sample', _loop_args(p, 60.0, 13.0, p.step_rad, (0.0, 0.0, 0.0),
-                                                     eso0, 0.0, True), None),
-                (f'{name}, later sample', _loop_args(p, 60.0, 13.0, p.step_rad,
-                                                     (1e-3, 2e-3, 1e-4), eso1, 0.01, False),
-                 None),
-                (f'{name}, saturated (+)', _loop_args(p, 400.0, 13.0, 1.0, (0.0, 0.0, 0.0),
-                                                      eso1, 0.5, False), None),
-                (f'{name}, saturated (-)', _loop_args(p, 400.0, 150.0, -1.0, (0.1, 0.2, 0.0),
-                                                      eso1, -0.5, False), None)]
-    return out
-
-
-def _diverged(result):
-    assert result[3] is True
-
-
-@cases('tuning_step_metrics')
-def _():
-    out = []
-    for name, p in PREPARED.items():
-        for kp, kd, check in ((60.0, 13.0, None), (84.497, 13.24, None), (0.0, 0.0, None),
-                              (400.0, 150.0, None), (30.0, 210.0, None),
-                              (-50.0, 1.0, _diverged)):
-            out.append((f'{name}, kp {kp}, kd {kd}',
-                        (p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s,
-                         p.n_steps, DIVERGED_RATIO, kp, kd), check))
-    return out
-
-
-@cases('tuning_costs')
-def _():
-    rng = np.random.default_rng(8)
-    kp = np.concatenate([rng.uniform(1.0, 400.0, 30), [-50.0, 0.0, 30.0]])
-    kd = np.concatenate([rng.uniform(1.0, 150.0, 30), [1.0, 0.0, 210.0]])
-    out = []
-    for name, p in PREPARED.items():
-        cfg = p.cfg
-        out.append((f'{name}, population of {kp.size}',
-                    (p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s, p.n_steps,
-                     DIVERGED_RATIO, DIVERGED_COST, 0.01 * cfg.overshoot_allow_pct,
-                     cfg.overshoot_weight_s2, cfg.saturation_weight_s, kp, kd), None))
-        out.append((f'{name}, empty population',
-                    (p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s, p.n_steps,
-                     DIVERGED_RATIO, DIVERGED_COST, 0.05, 10.0, 1.0, np.zeros(0), np.zeros(0)),
-                    None))
-    return out
-
-
 def test_every_kernel_has_cases():
     assert _kernels(K) == set(CASES)
 
@@ -241,24 +174,3 @@ def test_the_edge_cases_reach_their_branches():
     assert 0.1 < 0.1005 < 0.1 + rate * T_S                   # the bound is crossed inside
     free = K.backstepping_update(bs_params(projection=False), s, cmd)
     assert free.eta_hat > 0.1005
-
-
-def test_costs_of_a_population_are_the_costs_of_its_members():
-    p = PREPARED['design']
-    cfg = p.cfg
-    kp = np.array([60.0, -50.0, 0.0])
-    kd = np.array([13.0, 1.0, 0.0])
-    costs = K.tuning_costs(p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s,
-                           p.n_steps, DIVERGED_RATIO, DIVERGED_COST,
-                           0.01 * cfg.overshoot_allow_pct, cfg.overshoot_weight_s2,
-                           cfg.saturation_weight_s, kp, kd)
-    for i in range(3):
-        itae, os_, sat, div, at = K.tuning_step_metrics(
-            p.phi, p.gam, p.eso_gains, p.b0, p.limit_rad, p.step_rad, p.t_s, p.n_steps,
-            DIVERGED_RATIO, kp[i], kd[i])
-        want = (DIVERGED_COST * (2.0 - at / p.n_steps) if div else
-                itae + cfg.overshoot_weight_s2 * max(0.0, os_ - 0.01 * cfg.overshoot_allow_pct)
-                + cfg.saturation_weight_s * sat)
-        assert costs[i] == want
-
-

@@ -16,7 +16,7 @@ from typing import NamedTuple
 from hsv_eso.eso import EsoConfig, eso_gains, eso_init, eso_update
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.b0 import B0Config, compile_b0
-from hsv_msgs_py.config import param, validate
+from hsv_msgs_py.config import REQUIRED, param, sample_rate_param, validate
 from hsv_msgs_py.kernels import b0_radps2
 
 
@@ -24,14 +24,20 @@ from hsv_msgs_py.kernels import b0_radps2
 class EsoNodeConfig:
     """What the ESO node needs (ROS parameters of node ``eso``)."""
 
-    sample_rate_hz: float = param(100.0, unit='Hz', doc='loop sample rate', lo=1.0, hi=1e4)
+    sample_rate_hz: float = sample_rate_param()
     eso: EsoConfig = param(EsoConfig(), doc='observer, eq. (15)')
-    b0: B0Config = param(B0Config(), doc='input gain b0 = a4 (scheduled or live)')
+    b0: B0Config = param(REQUIRED, doc='input gain b0 = a4 (scheduled or live), from the '
+                         "run's design (required: no default)")
     unrecorded_topics: str = param('', doc=T.UNRECORDED_DOC)
 
     def __post_init__(self) -> None:
         validate(self)
         T.check_timing(self.sample_rate_hz)
+
+    @property
+    def reads_true_state(self) -> bool:
+        """True when the node subscribes to ``hsv/true_state`` (live b0 reads its q̄)."""
+        return self.b0.source == 'live'
 
 
 class EsoOutput(NamedTuple):
@@ -49,7 +55,7 @@ class EsoCore:
         self.sample_time_s = T.seconds(T.sample_time_ns(cfg.sample_rate_hz))
         self.gains = eso_gains(cfg.eso, self.sample_time_s)
         self.b0_table = compile_b0(cfg.b0)
-        self.needs_flight_condition = cfg.b0.source == 'live'
+        self.needs_flight_condition = cfg.reads_true_state
         self._state = None
         self._b0_prev = 0.0
 

@@ -5,7 +5,8 @@ when b0 comes from the live flight condition, ``hsv/true_state`` (its dynamic pr
 Output stamped t_k: ``hsv/eso/estimate`` (:class:`~hsv_eso.core.EsoCore`).
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
-    import hsv_msgs_py.quiet_start  # noqa: F401
+    from hsv_msgs_py import stop_signals
+    stop_signals.defer()
 
 import sys
 

@@ -361,15 +361,21 @@ def _core_inputs(n=300):
              float(rng.uniform(-0.1, 0.1)), 1.0e5 + 50.0 * k) for k in range(n)]
 
 
-@pytest.mark.parametrize('b0', [B0Config(feature_times_s=(0.0, 1.0, 2.0),
-                                         a4_radps2=(2.8, 2.4, 3.1)),
-                                B0Config(source='live')])
+# The observer's b0 is the run's data (a4 and the gain per pascal of q̄ have no defaults).
+GAIN_PER_PA = 2.5e-05
+SCHEDULED = B0Config(feature_times_s=(0.0, 1.0, 2.0), a4_radps2=(2.8, 2.4, 3.1),
+                     live_gain_per_pa=GAIN_PER_PA)
+
+
+@pytest.mark.parametrize('b0', [SCHEDULED, B0Config(source='live', a4_radps2=(B0,),
+                                                    live_gain_per_pa=GAIN_PER_PA)])
 @pytest.mark.parametrize('eso', [EsoConfig(), EsoConfig(form='euler',
                                                         initial_estimate='measurement')])
 def test_core_runs_init_then_one_update_per_sample(eso, b0):
-    core = EsoCore(EsoNodeConfig(eso=eso, b0=b0))
+    cfg = EsoNodeConfig(eso=eso, b0=b0)
+    core = EsoCore(cfg)
     table = compile_b0(b0)
-    assert core.needs_flight_condition == (b0.source == 'live')
+    assert core.needs_flight_condition == cfg.reads_true_state == (b0.source == 'live')
     state, b0_prev = None, 0.0
     for t_ns, pitch, rate, fin, qbar in _core_inputs():
         out = core.on_sample(t_ns, pitch, rate, fin, qbar)
@@ -384,7 +390,14 @@ def test_core_runs_init_then_one_update_per_sample(eso, b0):
 
 
 def test_core_rejects_a_non_finite_sample():
-    core = EsoCore(EsoNodeConfig())
+    core = EsoCore(EsoNodeConfig(b0=SCHEDULED))
     core.on_sample(0, 0.05, 0.0, 0.0)
     with pytest.raises(ValueError, match='non-finite'):
         core.on_sample(10_000_000, math.nan, 0.0, 0.0)
+
+
+def test_the_node_config_needs_the_runs_b0():
+    with pytest.raises(TypeError, match='b0'):
+        EsoNodeConfig()
+    with pytest.raises(ConfigError, match=r'^b0\.a4_radps2 is required: it has no default'):
+        from_mapping(EsoNodeConfig, {'b0': {'source': 'live'}})

@@ -15,8 +15,8 @@ import pytest
 
 from hsv_eso import kernels as K
 from hsv_eso.eso import EsoConfig, EsoState, eso_gains
-from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func, result_difference
-from hsv_msgs_py.kernel_testing import kernels_of as _kernels
+from hsv_testing.kernels import assert_compiled_equals_py_func, result_difference
+from hsv_testing.kernels import kernels_of as _kernels
 
 # No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
 # .py_func, so the two agree bit for bit (hsv_msgs_py.kernels docstring); the brief's bound is

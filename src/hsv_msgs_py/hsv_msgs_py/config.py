@@ -10,6 +10,13 @@ one declaration we get:
 * flat ``a.b.c`` dictionaries for ROS parameters and command-line overrides
   (:func:`flatten`, :func:`from_flat`), and the parameter descriptors the nodes declare.
 
+A field declared ``param(REQUIRED, ...)`` has no default: it is a keyword-only argument of the
+dataclass, a mapping without it is a :class:`ConfigError` naming it (:func:`from_mapping`), and a
+node declares it as a ROS parameter without a default value, so that a node started without it
+stops with that one line (``hsv_msgs_py.rosnode.declare_config``). It is for values that only
+the run can give (facts of the vehicle or of the design that a node must not assume, e.g. the
+observer's b0), never for settings with a sensible default.
+
 Names carry units (``_s``, ``_deg``, ``_radps`` ...). Person-facing angles are in degrees in the
 config; the math reads radians through properties of the dataclass.
 """
@@ -22,9 +29,11 @@ import typing
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ['ConfigError', 'param', 'validate', 'from_mapping', 'to_mapping', 'flatten',
+__all__ = ['ConfigError', 'REQUIRED', 'param', 'field_default', 'validate', 'from_mapping',
+           'to_mapping', 'flatten',
            'from_flat', 'FieldSpec', 'parse_override', 'strictly_increasing', 'flatten_mapping',
-           'field_spec', 'check_value', 'read_named_yaml', 'shipped_names']
+           'field_spec', 'check_value', 'read_named_yaml', 'shipped_names',
+           'sample_rate_param', 'duration_param']
 
 
 class ConfigError(ValueError):
@@ -60,15 +69,39 @@ class FieldSpec:
         return f'{left}{lo}, {hi}{right}' + (f' {self.unit}' if self.unit else '')
 
 
+class _Required:
+    """The type of :data:`REQUIRED`."""
+
+    def __repr__(self) -> str:
+        return 'REQUIRED'
+
+
+REQUIRED: Any = _Required()   # the "default" of a field that has none (see the module docstring)
+
+
 def param(default: Any, *, unit: str = '', doc: str, lo: float | None = None,
           hi: float | None = None, lo_open: bool = False, hi_open: bool = False,
           choices: tuple[str, ...] | None = None) -> Any:
-    """Declare a configuration field with unit, description and allowed range."""
+    """Declare a configuration field with unit, description and allowed range; ``default``
+    :data:`REQUIRED` declares a keyword-only field without a default."""
     spec = FieldSpec(unit=unit, doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
                      choices=choices)
+    if default is REQUIRED:
+        return dataclasses.field(kw_only=True, metadata={'spec': spec})
     if dataclasses.is_dataclass(default):
         return dataclasses.field(default_factory=lambda: default, metadata={'spec': spec})
     return dataclasses.field(default=default, metadata={'spec': spec})
+
+
+def _required(f: dataclasses.Field) -> bool:
+    return f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+
+
+def field_default(f: dataclasses.Field) -> Any:
+    """The default of a dataclass field (its factory's value), or :data:`REQUIRED`."""
+    if _required(f):
+        return REQUIRED
+    return f.default if f.default is not dataclasses.MISSING else f.default_factory()
 
 
 def strictly_increasing(name: str, values: Any) -> None:
@@ -191,6 +224,14 @@ def from_mapping(cls: type, mapping: Mapping[str, Any], prefix: str = '') -> Any
     if unknown:
         raise ConfigError(f'unknown key {prefix}{unknown[0]!s}: allowed keys here are '
                           + ', '.join(names))
+    missing = [f.name for f in dataclasses.fields(cls)
+               if f.init and f.name not in mapping and _required(f)]
+    if missing:
+        if dataclasses.is_dataclass(types[missing[0]]):    # name its first required leaf
+            from_mapping(types[missing[0]], {}, prefix=f'{prefix}{missing[0]}.')
+        raise ConfigError(f'{prefix}{missing[0]} is required: it has no default'
+                          + (f' (also missing: {", ".join(prefix + m for m in missing[1:])})'
+                             if missing[1:] else ''))
     kwargs = {k: _coerce(prefix + k, types[k], v) for k, v in mapping.items()}
     try:
         instance = cls(**kwargs)
@@ -209,9 +250,9 @@ def _check_keys_in_use(instance: Any, given: Mapping[str, Any], prefix: str) -> 
     if keys_in_use is None:
         return
     used = keys_in_use()
-    defaults = type(instance)()
+    defaults = {f.name: field_default(f) for f in dataclasses.fields(instance)}
     for key, value in given.items():
-        if key not in used and value != getattr(defaults, key):
+        if key not in used and value != defaults[key]:
             mode = ', '.join(f'{k} = {getattr(instance, k)!r}' for k in used[:1])
             raise ConfigError(f'{prefix}{key} = {value!r} is not used with {prefix}{mode}: '
                               f'allowed keys for it are ' + ', '.join(used))
@@ -332,3 +373,16 @@ def parse_override(text: str) -> tuple[str, Any]:
     except yaml.YAMLError:
         raise ConfigError(f'override {text!r}: value {raw!r} is not valid YAML') from None
     return key.strip(), value
+
+
+# -- the loop's timing, declared once for the scenario and every node's configuration ---------
+def sample_rate_param() -> Any:
+    """The ``sample_rate_hz`` field: the loop's sample rate (a rate that divides 1e9 ns,
+    checked with the duration by :func:`hsv_msgs_py.topics.check_timing`)."""
+    return param(100.0, unit='Hz', doc='loop sample rate', lo=1.0, hi=1e4)
+
+
+def duration_param() -> Any:
+    """The ``duration_s`` field: a run's length, the time of its last sample."""
+    return param(150.0, unit='s', doc='run length: the last sample is at this time', lo=0.0,
+                 lo_open=True, hi=1e5)

@@ -12,13 +12,14 @@ IEEE operations in the same order as its ``.py_func``, so results are reproducib
 bit (tests compare the two). With
 ``NUMBA_DISABLE_JIT=1`` every kernel runs as plain Python (debugging, coverage).
 
-Shared here because the plant, the observer and the controller all need them:
+Shared here because several packages that do not import each other need them:
 
 * :func:`interp_clamped`: piecewise-linear interpolation, constant outside the table (the
   semantics of ``numpy.interp``), for the design schedule, the b0 table and the ADRC gains;
 * :class:`B0Table` and :func:`b0_radps2`: the observer's input gain b0 = a4 of eq. (15) as data
   (docs/model.md, "Design schedule"), either a time table from the design schedule or the live
-  a4 = q̄ S c̄ c_e / J_z from the dynamic pressure;
+  a4 = q̄ S c̄ c_e / J_z from the dynamic pressure; the observer and the compiled loop read it
+  without importing the plant (the laws get b0 from the observer's estimate);
 * :func:`seconds`: :func:`hsv_msgs_py.topics.seconds` compiled, the one conversion of a stamp
   to seconds (t_k = seconds(k T_ns)), for the plant and the compiled loop.
 """

@@ -22,13 +22,14 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from hsv_msgs_py import config as C
 from hsv_msgs_py import status, stop_signals
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.rosenv import ignore_stop_signals
 from hsv_msgs_py.status import (  # noqa: F401
     EXIT_CONFIG,
     EXIT_FAILED,
@@ -39,8 +40,9 @@ from hsv_msgs_py.status import (  # noqa: F401
 )
 
 SPIN_PERIOD_S = 0.1   # longest wait of the spin loop for an event: bounds how late a stop is seen
-STOP_STALL_DUMP_S = 6.0   # a stop still running this long (past the supervisor's SIGINT wait, before
-                          # its SIGKILL) dumps its threads' stacks to the log
+# A stop still running this long (past the supervisor's SIGINT wait, before its SIGKILL) dumps
+# its threads' stacks to the log.
+STOP_STALL_DUMP_S = 6.0
 
 
 class NodeFailure(RuntimeError):
@@ -58,17 +60,16 @@ _SCALAR_TYPES = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAM
 
 
 def _leaves(cls: type, prefix: str = '') -> list[tuple[str, Any, C.FieldSpec | None, Any]]:
-    """(flat name, type hint, spec, default) of every leaf field of a config dataclass."""
+    """(flat name, type hint, spec, default) of every leaf field of a config dataclass (the
+    default :data:`~hsv_msgs_py.config.REQUIRED` for a field without one)."""
     hints = typing.get_type_hints(cls)
     out = []
-    defaults = cls()
     for f in dataclasses.fields(cls):
         hint = hints[f.name]
-        default = getattr(defaults, f.name)
         if dataclasses.is_dataclass(hint):
             out.extend(_leaves(hint, f'{prefix}{f.name}.'))
         else:
-            out.append((prefix + f.name, hint, f.metadata.get('spec'), default))
+            out.append((prefix + f.name, hint, f.metadata.get('spec'), C.field_default(f)))
     return out
 
 
@@ -100,23 +101,30 @@ def declare_config(node: Node, cls: type) -> Any:
     """Declare every field of ``cls`` as a ROS parameter and build the validated config.
 
     Raises :class:`NodeFailure` (exit code 2) with a one-line message naming the parameter,
-    its value and what is allowed.
+    its value and what is allowed, or the required parameter (a field declared with
+    :data:`~hsv_msgs_py.config.REQUIRED`: declared with its type and no default value) that was
+    not given.
     """
     values: dict[str, Any] = {}
     for name, hint, spec, default in _leaves(cls):
         desc = _descriptor(name, hint, spec)
-        value = list(default) if isinstance(default, tuple) else default
+        if default is C.REQUIRED:
+            value = Parameter.Type(desc.type)      # statically typed, no default value
+        else:
+            value = list(default) if isinstance(default, tuple) else default
+        allowed = spec.allowed() if spec else 'see the descriptor'
         try:
             param = node.declare_parameter(name, value, desc)
-        except Exception as exc:  # rclpy: InvalidParameterValueException, type mismatch ...
-            allowed = spec.allowed() if spec else 'see the descriptor'
-            given = getattr(node, '_parameter_overrides', {}).get(name)
-            if given is not None and spec is not None:   # say it as the config check does
-                raise NodeFailure(f'parameter {name} = {given.value!r} is out of range: '
-                                  f'allowed {allowed}', EXIT_CONFIG) from None
+        except InvalidParameterValueException:   # outside the descriptor's range: said as the
+            given = _given_value(node, name)     # config check says it
+            raise NodeFailure(f'parameter {name} = {given!r} is out of range: allowed {allowed}',
+                              EXIT_CONFIG) from None
+        except Exception as exc:  # rclpy: a type mismatch ...
             raise NodeFailure(f'parameter {name}: {_first_line(exc)} (allowed {allowed})',
                               EXIT_CONFIG) from None
         v = param.value
+        if v is None:
+            continue                # a required parameter not given: from_flat names it
         values[name] = tuple(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist') else v
     try:
         cfg = C.from_flat(cls, values)
@@ -125,6 +133,13 @@ def declare_config(node: Node, cls: type) -> Any:
     node.get_logger().info('parameters: ' + ', '.join(
         f'{k}={v!r}' for k, v in C.flatten(cfg).items() if not isinstance(v, str) or len(v) < 80))
     return cfg
+
+
+def _given_value(node: Node, name: str) -> Any:
+    """The value the parameter file or the command line gave ``name``, read through rclpy's
+    public API: a declaration its descriptor's range rejected leaves the parameter undeclared,
+    and declaring it again, dynamically typed and without a range, returns that value."""
+    return node.declare_parameter(name, None, ParameterDescriptor(dynamic_typing=True)).value
 
 
 def _first_line(exc: BaseException) -> str:
@@ -310,12 +325,12 @@ def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
     # handled once the node exists and can be closed, never half-way.
     stop_signals.defer()
     if stop_signals.received():
-        ignore_stop_signals()
+        stop_signals.ignore()
         return EXIT_OK                 # stopped before ROS started: nothing to close
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:   # e.g. RCLError: a --params-file that does not parse
-        ignore_stop_signals()
+        stop_signals.ignore()
         print(f'{_node_name(args, name)}: error: could not start ROS: {_first_line(exc)}',
               file=sys.stderr, flush=True)
         return EXIT_CONFIG
@@ -356,7 +371,7 @@ def _stop(node: HsvNode | None, executor: Any) -> None:
     under way, and a node run as a program (``python -m``) then exits 0 even when a
     supervisor's SIGINT reaches it during the interpreter's teardown (which puts Python-level
     handlers back to the default, fatal action)."""
-    ignore_stop_signals()
+    stop_signals.ignore()
     # A stop that stalls (seen once under full CPU load: the process outlived the supervisor's
     # SIGINT and SIGTERM waits) prints every thread's stack to the log, so the stall names its
     # place; cancelled once ROS is shut down.

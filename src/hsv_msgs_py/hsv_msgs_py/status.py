@@ -1,6 +1,6 @@
 """Structured status from a node process to its supervisor: JSON lines on a pipe (ROS-free).
 
-The supervisor (:mod:`hsv_msgs_py.supervisor`) opens a pipe per process and passes its write
+The supervisor (:mod:`hsv_bringup.supervisor`) opens a pipe per process and passes its write
 end as the file descriptor named by ``$HSV_STATUS_FD``; a node reports what the orchestrator
 needs to know (progress, warnings, the end of the run, a failure) with :func:`report`, one JSON
 object per line, never mixed with its log output. Without the variable (a node started by hand)
@@ -10,8 +10,10 @@ Kinds used in this project: ``progress`` {t_s, messages, wall_s}, ``warning`` {t
 ``complete`` {t_s, loop_wall_s, messages}, ``failed`` {reason, code}, ``bag`` {path, readable,
 t_last_s, messages, error}, ``ready`` {role}.
 
-Also the exit codes of every process (one table) and :class:`ArgumentParser`, the command-line
-parser of every command: a usage error is one line and exit code ``EXIT_CONFIG``.
+Also the exit codes of every process (one table), :class:`ArgumentParser`, the command-line
+parser of every command (a usage error is one line and exit code ``EXIT_CONFIG``), and the tail
+every command shares: :func:`command_error` (an error it names: one line, its exit code) and
+:func:`console_entry` (the entry point that exits without the interpreter's teardown).
 """
 from __future__ import annotations
 
@@ -19,11 +21,12 @@ import argparse
 import json
 import os
 import re
+from collections.abc import Callable
 from typing import Any
 
 __all__ = ['STATUS_FD_VAR', 'report', 'parse', 'EXIT_OK', 'EXIT_FAILED', 'EXIT_CONFIG',
            'EXIT_LOOP', 'EXIT_WATCHDOG', 'EXIT_INTERRUPTED', 'exit_now', 'ArgumentParser',
-           'usage_error_line']
+           'usage_error_line', 'one_line', 'command_error', 'console_entry']
 
 # The exit codes of every process of the product (nodes, run.sh, the tools), one table:
 EXIT_OK = 0              # done, or a clean external shutdown (Ctrl-C of a node, SIGTERM)
@@ -110,3 +113,27 @@ class ArgumentParser(argparse.ArgumentParser):
 
     def error(self, message: str):           # argparse: print the usage and message, exit 2
         self.exit(EXIT_CONFIG, usage_error_line(self.prog, message) + '\n')
+
+
+def one_line(exc: BaseException) -> str:
+    """The first non-empty line of an exception's message (its type's name if it has none)."""
+    lines = [line.strip() for line in str(exc).strip().splitlines() if line.strip()]
+    return lines[0] if lines else type(exc).__name__
+
+
+def command_error(prog: str, exc: BaseException | str, code: int = EXIT_CONFIG) -> int:
+    """The tail of every command's ``main`` on an error it names: ``<prog>: error: <one
+    line>`` on stderr (:func:`one_line` of an exception), and the exit code to return
+    (``EXIT_CONFIG`` unless told)."""
+    import sys
+    print(f'{prog}: error: {exc if isinstance(exc, str) else one_line(exc)}', file=sys.stderr)
+    return code
+
+
+def console_entry(main: Callable[[], int]) -> Callable[[], None]:
+    """The console entry point ``cli`` of a command: its ``main()``, then :func:`exit_now`
+    with the code it returned (no interpreter teardown)."""
+    def cli() -> None:
+        """The console entry point: main(), then exit without the interpreter's teardown."""
+        exit_now(main())
+    return cli

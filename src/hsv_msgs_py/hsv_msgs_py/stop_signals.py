@@ -11,14 +11,18 @@ message. After :func:`defer` a stop signal only records its name; the program as
 
 :func:`defer` also unblocks the two signals: ``scripts/run.sh`` starts the orchestrator with
 them blocked (``env --block-signal``), so a Ctrl-C during the interpreter's own start-up stays
-pending instead of killing it silently or printing a traceback, and is recorded here.
+pending instead of killing it silently or printing a traceback, and is recorded here. A node
+started as a program calls :func:`defer` first (``if __name__ == '__main__':``, before its
+imports), so a Ctrl-C while it is still importing ends it quietly (exit code 0, no
+``KeyboardInterrupt`` traceback) once :func:`hsv_msgs_py.rosnode.run_node` starts, before ROS
+does. :func:`ignore` is for a process that is already stopping.
 """
 from __future__ import annotations
 
 import signal
 from typing import Any
 
-__all__ = ['STOP_SIGNALS', 'Interrupted', 'defer', 'received', 'check', 'restore']
+__all__ = ['STOP_SIGNALS', 'Interrupted', 'defer', 'received', 'check', 'restore', 'ignore']
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _received: list[str] = []
@@ -62,3 +66,10 @@ def restore(old: dict[int, Any]) -> None:
         if handler is not _record and handler is not None:
             signal.signal(sig, handler)
     _received.clear()
+
+
+def ignore() -> None:
+    """Ignore SIGINT and SIGTERM from here on: the process is already shutting down, and a
+    second Ctrl-C must not interrupt closing a bag or printing the error that ended the run."""
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)

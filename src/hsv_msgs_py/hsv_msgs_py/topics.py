@@ -88,6 +88,18 @@ def check_timing(sample_rate_hz: float, duration_s: float | None = None) -> None
 
 
 # --------------------------------------------------------------------------------------------
+# The roles of a run: one node each, the role is its node name.
+RECORDER_ROLE = 'recorder'
+REFERENCE_ROLE = 'reference'
+ESO_ROLE = 'eso'
+CONTROLLER_ROLE = 'controller'
+PLANT_ROLE = 'plant'
+# The order hsv-run starts them in: the plant, which owns /clock, last.
+ROLES = (RECORDER_ROLE, REFERENCE_ROLE, ESO_ROLE, CONTROLLER_ROLE, PLANT_ROLE)
+# The roles the plant waits for on hsv/run/ready before sample 0: all the others.
+READY_ROLES = (REFERENCE_ROLE, ESO_ROLE, CONTROLLER_ROLE, RECORDER_ROLE)
+
+# --------------------------------------------------------------------------------------------
 # The topics
 
 @dataclass(frozen=True)
@@ -139,50 +151,54 @@ FIN_JOINT = 'elevator'
 TRUE_STATE_FIELDS = (
     'speed_mps', 'flight_path_rad', 'altitude_m', 'pitch_rate_radps', 'pitch_rad', 'alpha_rad',
     'dynamic_pressure_pa', 'mach', 'disturbance_moment_nm', 'pitch_accel_radps2',
-    'lumped_disturbance_radps2', 'fin_applied_rad', 'b0_radps2',
+    'fin_applied_rad',
 )
 ESTIMATE_FIELDS = ('x1_hat_rad', 'x2_hat_radps', 'f_hat_radps2', 'b0_radps2')
 
-CLOCK = Topic('/clock', ClockCodec.type_name, QOS_CLOCK, 'plant',
-              ('recorder', 'every node (use_sim_time)'), (),
+CLOCK = Topic('/clock', ClockCodec.type_name, QOS_CLOCK, PLANT_ROLE,
+              (RECORDER_ROLE, 'every node (use_sim_time)'), (),
               "simulated time t_k; ticks right after the sample's data, every sample (or every "
               "N samples with run.sh --clock-rate)", on_loop=False)
 MEASURED = Topic(
-    'hsv/measured', JointStateCodec.type_name, QOS_LOOP, 'plant',
-    ('eso', 'reference', 'controller', 'recorder'), (PITCH_JOINT, FIN_JOINT),
+    'hsv/measured', JointStateCodec.type_name, QOS_LOOP, PLANT_ROLE,
+    (ESO_ROLE, REFERENCE_ROLE, CONTROLLER_ROLE, RECORDER_ROLE), (PITCH_JOINT, FIN_JOINT),
     'sensors at t_k: position = [pitch φ rad, applied fin σ(δ)δ rad over [t_k−1, t_k]]; '
     'velocity = [pitch rate ω rad/s, fin rate rad/s]')
 TRUE_STATE = Topic(
-    'hsv/true_state', JointStateCodec.type_name, QOS_LOOP, 'plant', ('eso', 'recorder'),
+    'hsv/true_state', JointStateCodec.type_name, QOS_LOOP, PLANT_ROLE,
+    (ESO_ROLE, RECORDER_ROLE),
     TRUE_STATE_FIELDS,
-    'named vector: full true state at t_k, incl. the true lumped disturbance f of eq. (7)-(8) '
-    'as the ESO with input gain b0 sees it (left limit at t_k)')
+    'named vector: full true state at t_k, physical quantities only (ω̇ is the left limit at '
+    't_k, with the fin applied over [t_k−1, t_k]); the lumped disturbance f of eq. (7)-(8) '
+    'that f̂ is scored against is a metric of the run, ω̇ − b0 δ with the b0 of '
+    'hsv/eso/estimate')
 REFERENCE = Topic(
-    'hsv/reference', PitchTrajectoryCodec.type_name, QOS_LOOP, 'reference',
-    ('controller', 'recorder'), (PITCH_JOINT,),
+    'hsv/reference', PitchTrajectoryCodec.type_name, QOS_LOOP, REFERENCE_ROLE,
+    (CONTROLLER_ROLE, RECORDER_ROLE), (PITCH_JOINT,),
     'reference at t_k (sent while sample k−1 runs: it depends on time only), one point: '
     'positions [φ_r rad], velocities [φ̇_r rad/s], accelerations [φ̈_r rad/s²]')
 ESTIMATE = Topic(
-    'hsv/eso/estimate', JointStateCodec.type_name, QOS_LOOP, 'eso', ('controller', 'recorder'),
+    'hsv/eso/estimate', JointStateCodec.type_name, QOS_LOOP, ESO_ROLE,
+    (CONTROLLER_ROLE, RECORDER_ROLE),
     ESTIMATE_FIELDS,
     'named vector: ESO (eq. 15) estimates x̂1 ≈ φ, x̂2 ≈ ω, f̂ = x̂3 ≈ f at t_k, and the input '
     'gain b0 (= a4) the observer used')
 FIN_CMD = Topic(
-    'hsv/fin_cmd', JointStateCodec.type_name, QOS_LOOP, 'controller', ('plant', 'recorder'),
+    'hsv/fin_cmd', JointStateCodec.type_name, QOS_LOOP, CONTROLLER_ROLE,
+    (PLANT_ROLE, RECORDER_ROLE),
     (FIN_JOINT,),
     'fin command δ_z for [t_k, t_k+1]: position = [δ rad], unsaturated (the plant applies '
     'σ(δ)δ, eq. 9)')
 INTERNALS = Topic(
-    'hsv/controller/internals', JointStateCodec.type_name, QOS_LOOP, 'controller',
-    ('recorder',), (),
+    'hsv/controller/internals', JointStateCodec.type_name, QOS_LOOP, CONTROLLER_ROLE,
+    (RECORDER_ROLE,), (),
     'named vector: control-law internals at t_k (fields depend on the law, see '
     'hsv_controller)', on_loop=False)
-READY = Topic('hsv/run/ready', 'std_msgs/msg/String', QOS_LATCHED, 'every node', ('plant',),
-              (), "the node's role (reference, eso, controller, recorder), published once all "
-              "of its endpoints are matched; the plant starts when every role is in",
-              on_loop=False)
+READY = Topic('hsv/run/ready', 'std_msgs/msg/String', QOS_LATCHED, 'every node', (PLANT_ROLE,),
+              (), f"the node's role ({', '.join(READY_ROLES)}), published once all of its "
+              "endpoints are matched; the plant starts when every role is in", on_loop=False)
 
-RUN_END = Topic('hsv/run/end', 'std_msgs/msg/String', QOS_LATCHED, 'recorder',
+RUN_END = Topic('hsv/run/end', 'std_msgs/msg/String', QOS_LATCHED, RECORDER_ROLE,
                 ('any node (e.g. a user\'s controller)',), (),
                 "the end of the run, latched: 'complete' once the final sample is recorded, or "
                 "'failed: <reason>'; a node on the loop topics can exit when it arrives",
@@ -295,7 +311,7 @@ def expected_subscribers(topic: Topic, unrecorded: str = '', count: int | None =
     subscriber roles (or ``count``), less the recorder when the run does not record the topic
     (``unrecorded``: comma-separated topic names, from ``--record-topics/--record-exclude``)."""
     n = len(topic.subscribers) if count is None else count
-    if 'recorder' in topic.subscribers and topic.name in unrecorded_names(unrecorded):
+    if RECORDER_ROLE in topic.subscribers and topic.name in unrecorded_names(unrecorded):
         n -= 1
     return max(n, 0)
 

@@ -16,11 +16,11 @@ import pytest
 
 from hsv_msgs_py import kernels as K
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.b0 import NOMINAL_A4_PER_PA, B0Config, compile_b0
+from hsv_msgs_py.b0 import B0Config, compile_b0
 from hsv_msgs_py.config import ConfigError, flatten, from_flat
-from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func, result_difference
-from hsv_msgs_py.kernel_testing import kernels_of as _kernels
 from hsv_msgs_py.kernels import B0_LIVE, B0_SCHEDULE, B0Table, as_float_array
+from hsv_testing.kernels import assert_compiled_equals_py_func, result_difference
+from hsv_testing.kernels import kernels_of as _kernels
 
 # No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
 # .py_func, so the two agree bit for bit (hsv_msgs_py.kernels docstring); the brief's bound is
@@ -29,8 +29,9 @@ KERNEL_TOL = 0.0
 # interp_clamped computes ys[lo] + w (ys[hi] − ys[lo]) with w = (x − xs[lo]) / Δx, numpy.interp
 # slope · (x − xs[lo]) + ys[lo]: a different order of the same few operations, a few ulps apart.
 NUMPY_INTERP_REL_TOL = 1e-14
-# NOMINAL_A4_PER_PA is S c̄ c_e / J_z written as a 17-digit literal: rounding only.
-A4_PER_PA_REL_TOL = 1e-12
+# A gain per pascal of q̄ of the order of the winged cone's S c̄ c_e / J_z [1/(s² Pa)]: any
+# positive number will do, the contract carries no vehicle number of its own.
+GAIN_PER_PA = 2.5e-05
 
 
 # -- compiled vs plain Python ----------------------------------------------------------------
@@ -54,7 +55,7 @@ CASES = {
     'b0_radps2': (
         [(f'schedule at t = {t!r}', (_schedule(TIMES, VALUES), t, 5.0e4)) for t in PROBES]
         + [(f'live at q = {q!r}', (B0Table(B0_LIVE, as_float_array([0.0]), as_float_array([0.0]),
-                                           NOMINAL_A4_PER_PA), 12.0, q))
+                                           GAIN_PER_PA), 12.0, q))
            for q in (0.0, 112_160.4, 5.0e4, -1.0, math.nan)]),
 }
 
@@ -126,16 +127,17 @@ def test_b0_schedule_interpolates_in_time_and_ignores_qbar():
 
 
 def test_b0_live_is_gain_times_qbar_and_ignores_time():
-    table = compile_b0(B0Config(source='live'))
+    table = compile_b0(B0Config(source='live', a4_radps2=(2.8,), live_gain_per_pa=GAIN_PER_PA))
     assert table.mode == B0_LIVE
     for t in (0.0, 77.0, 1e4):
-        assert K.b0_radps2(table, t, 112_160.4) == NOMINAL_A4_PER_PA * 112_160.4
+        assert K.b0_radps2(table, t, 112_160.4) == GAIN_PER_PA * 112_160.4
 
 
 def test_compile_b0_and_flat_round_trip():
-    cfg = B0Config(feature_times_s=(0.0, 35.0, 150.0), a4_radps2=(2.8, 2.4, 3.3))
+    cfg = B0Config(feature_times_s=(0.0, 35.0, 150.0), a4_radps2=(2.8, 2.4, 3.3),
+                   live_gain_per_pa=GAIN_PER_PA)
     table = compile_b0(cfg)
-    assert table.mode == B0_SCHEDULE and table.gain_per_pa == NOMINAL_A4_PER_PA
+    assert table.mode == B0_SCHEDULE and table.gain_per_pa == GAIN_PER_PA
     for arr, want in ((table.times_s, cfg.feature_times_s), (table.a4_radps2, cfg.a4_radps2)):
         assert arr.dtype == np.float64 and arr.flags.c_contiguous and arr.flags.writeable
         assert tuple(arr) == want
@@ -152,8 +154,21 @@ def test_compile_b0_and_flat_round_trip():
 ])
 def test_b0_config_rejects_bad_values_in_one_line(kwargs, needle):
     with pytest.raises(ConfigError, match=needle) as info:
-        B0Config(**kwargs)
+        B0Config(**{'a4_radps2': (2.8,), 'live_gain_per_pa': GAIN_PER_PA, **kwargs})
     assert '\n' not in str(info.value)
+
+
+def test_b0_config_carries_no_vehicle_numbers():
+    """a4 and the live gain are facts of the vehicle and its design: required, never
+    defaulted; a mapping without them (a node's parameters) names the one that is missing."""
+    with pytest.raises(TypeError, match='a4_radps2'):
+        B0Config()
+    for given, missing in (({}, 'a4_radps2'), ({'a4_radps2': [2.8]}, 'live_gain_per_pa')):
+        with pytest.raises(ConfigError) as info:
+            from_flat(B0Config, given)
+        assert str(info.value).startswith(f'{missing} is required: it has no default')
+    assert from_flat(B0Config, {'a4_radps2': [2.8], 'live_gain_per_pa': GAIN_PER_PA}) \
+        == B0Config(a4_radps2=(2.8,), live_gain_per_pa=GAIN_PER_PA)
 
 
 def test_as_float_array_is_a_writable_contiguous_copy():

@@ -95,7 +95,7 @@ def test_topic_names_are_relative_except_clock():
     assert T.contract_topic('/clock') is T.CLOCK and T.contract_topic('/x/clock') is None
 
 
-@pytest.mark.parametrize('codec,n', [(T.MEASURED_CODEC, 4), (T.TRUE_STATE_CODEC, 13),
+@pytest.mark.parametrize('codec,n', [(T.MEASURED_CODEC, 4), (T.TRUE_STATE_CODEC, 11),
                                      (T.REFERENCE_CODEC, 3), (T.ESTIMATE_CODEC, 4),
                                      (T.FIN_CMD_CODEC, 1), (T.CLOCK_CODEC, 0)])
 def test_whole_run_encoding_equals_message_by_message(codec, n):
@@ -133,3 +133,15 @@ def test_qos_table_and_its_rosbag2_form():
     assert T.qos_rosbag2(T.QOS_LATCHED)['durability'] == 'transient_local'
     with pytest.raises(ValueError, match="unknown QoS kind 'x': allowed loop, clock, latched"):
         T.qos_profile('x')
+
+
+def test_the_roles_are_declared_once_and_every_topic_names_them():
+    assert len(set(T.ROLES)) == len(T.ROLES) == 5 and T.ROLES[-1] == T.PLANT_ROLE   # last
+    assert sorted(T.READY_ROLES) == sorted(set(T.ROLES) - {T.PLANT_ROLE})
+    for t in T.RECORDED + (T.RUN_END,):
+        assert t.publisher in T.ROLES, t.name
+        # a subscriber is a role, or a remark on who else may read it (e.g. 'every node ...')
+        assert [s for s in t.subscribers if s in T.ROLES] or t is T.RUN_END, t.name
+    assert T.READY.subscribers == (T.PLANT_ROLE,)
+    assert f"({', '.join(T.READY_ROLES)})" in T.READY.doc
+    assert T.expected_subscribers(T.MEASURED, 'hsv/measured') == len(T.MEASURED.subscribers) - 1

@@ -11,27 +11,28 @@ from __future__ import annotations
 import dataclasses
 
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.b0 import B0Config, compile_b0
-from hsv_msgs_py.config import param, validate
+from hsv_msgs_py.config import REQUIRED, duration_param, param, sample_rate_param, validate
 from hsv_plant.dynamics import PlantConfig
-from hsv_plant.simulator import InitialCondition, PlantSample, PlantSimulator
+from hsv_plant.simulator import InitialState, PlantSample, PlantSimulator
 
 
 @dataclasses.dataclass(frozen=True)
 class PlantNodeConfig:
     """What the plant node needs (ROS parameters of node ``plant``)."""
 
-    sample_rate_hz: float = param(100.0, unit='Hz', doc='loop sample rate', lo=1.0, hi=1e4)
-    duration_s: float = param(150.0, unit='s', doc='run length: the last sample is at this time',
-                              lo=0.0, lo_open=True, hi=1e5)
-    initial: InitialCondition = param(InitialCondition(), doc='initial flight condition')
+    sample_rate_hz: float = sample_rate_param()
+    duration_s: float = duration_param()
+    initial: InitialState = param(REQUIRED, doc="the state at t = 0, from the run (its trim, "
+                                  'when the scenario starts trimmed; required: no default)')
     plant: PlantConfig = param(PlantConfig(), doc='vehicle model options')
-    b0: B0Config = param(B0Config(), doc='b0 used to report the true lumped disturbance')
     # Start-up wiring and pacing of the node (the core ignores these).
-    wait_for_roles: str = param('reference,eso,controller,recorder', doc='comma-separated roles '
-                                'that must announce ready on hsv/run/ready before sample 0')
+    wait_for_roles: str = param(','.join(T.READY_ROLES), doc='comma-separated roles that must '
+                                'announce ready on hsv/run/ready before sample 0')
     measured_subscribers: int = param(len(T.MEASURED.subscribers), doc='subscriptions '
                                       'hsv/measured must have before the start', lo=0, hi=100)
+    true_state_subscribers: int = param(1, doc='subscriptions hsv/true_state must have before '
+                                        'the start: the recorder, and the ESO when its b0 is '
+                                        'live (hsv-run sets it)', lo=0, hi=100)
     startup_timeout_s: float = param(60.0, unit='s', doc='wall time allowed for start-up',
                                      lo=1.0, hi=3600.0)
     clock_every: int = param(1, doc='publish /clock every N samples (1: every sample; '
@@ -54,8 +55,7 @@ class PlantCore:
         self.cfg = cfg
         self.period_ns = T.sample_time_ns(cfg.sample_rate_hz)
         self.final_step = T.final_step(cfg.duration_s, self.period_ns)
-        self.sim = PlantSimulator(cfg.plant, T.seconds(self.period_ns), cfg.initial,
-                                  b0=compile_b0(cfg.b0))
+        self.sim = PlantSimulator(cfg.plant, T.seconds(self.period_ns), cfg.initial)
         self._warned = 0
 
     @property
@@ -72,7 +72,7 @@ class PlantCore:
         return self.sim.k >= self.final_step
 
     def outputs(self) -> PlantSample:
-        """The sample at t_k (measured values, true state, the true lumped disturbance)."""
+        """The sample at t_k (measured values and the true state)."""
         return self.sim.sample()
 
     def apply(self, fin_cmd_rad: float) -> None:

@@ -146,8 +146,6 @@ def status_message(status: int, what: str) -> str:
         from hsv_plant.atmosphere import ALTITUDE_RANGE_M
         reasons.append('the altitude left the US Standard Atmosphere 1976 table '
                        f'[{ALTITUDE_RANGE_M[0]:g}, {ALTITUDE_RANGE_M[1]:g}] m')
-    if status & K.STATUS_NO_TRIM:
-        reasons.append('no trim found')
     return f'plant {what}: ' + '; '.join(reasons or [f'status {status}'])
 
 

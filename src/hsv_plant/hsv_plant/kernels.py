@@ -2,9 +2,9 @@
 
 Plain floats, int64, numpy arrays and NamedTuples, SI units and radians (docs/model.md gives
 the data and the check values). The Python layer (:mod:`hsv_plant.dynamics`,
-:mod:`hsv_plant.simulator`, :mod:`hsv_plant.trim`, ...) validates configuration, turns it into
-:class:`PlantParams` once (:func:`hsv_plant.dynamics.compile_plant`) and turns the status codes
-returned here into one-line errors.
+:mod:`hsv_plant.simulator`) validates configuration, turns it into :class:`PlantParams` once
+(:func:`hsv_plant.dynamics.compile_plant`) and turns the status codes returned here into
+one-line errors.
 
 Contents, by the paper's equations:
 
@@ -16,11 +16,13 @@ Contents, by the paper's equations:
   actuator (lag, rate limit);
 * :func:`plant_step`: fixed-step RK4 over one sample with the fin held (zero-order hold),
   ``substeps`` steps, piecewise across the arrival of a rate-limited fin;
-* :func:`plant_sample`: the outputs at t_k, including the true lumped disturbance of eqs.
-  (7)-(8) as the ESO (eq. 15) with input gain b0 sees it, f = ω̇(t_k⁻) − b0 δ_applied, and
-  the fit-validity box as a bitmask (:func:`validity_mask`);
-* :func:`trim_newton`: θ̇ = 0, ω̇ = 0 of eq. (1) solved for (α, δ) by a 2×2 Newton iteration
-  on the analytic partials.
+* :func:`plant_sample`: the physical outputs at t_k (measured and true state, the applied fin,
+  M_gz and ω̇(t_k⁻)) and the fit-validity box as a bitmask (:func:`validity_mask`). The lumped
+  disturbance f the observer is scored against is a metric of the run, computed from these
+  recorded quantities and the observer's b0 (:mod:`hsv_bringup.metrics`).
+
+The trim and the nominal trajectory of the design schedule are design work on these kernels
+(:mod:`hsv_design.kernels`).
 
 State order (index: symbol, unit): 0 V speed_mps, 1 θ flight_path_rad, 2 ω pitch_rate_radps,
 3 φ pitch_rad, 4 h altitude_m, 5 δ_a fin_actuator_rad (actuator output, lag model only).
@@ -35,8 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hsv_msgs_py.kernels import b0_radps2, njit, seconds
-from hsv_reference.kernels import reference_sample
+from hsv_msgs_py.kernels import njit, seconds
 
 # Actuator models (PlantParams.actuator).
 ACT_IDEAL = 0       # the fin is the limited command, held over the sample
@@ -49,7 +50,6 @@ STATUS_STATE_NOT_FINITE = 1     # a state variable is NaN or infinite
 STATUS_FIN_NOT_FINITE = 2       # the fin input is NaN or infinite
 STATUS_SPEED_NOT_POSITIVE = 4   # V <= 0
 STATUS_ALTITUDE_RANGE = 8       # h outside the US76 table
-STATUS_NO_TRIM = 16             # trim_newton did not converge
 
 # Fit-validity box bits (validity_mask).
 BOX_ALPHA = 1
@@ -131,8 +131,6 @@ class PlantSample(NamedTuple):
     mach: float
     disturbance_moment_nm: float        # M_gz(t_k)
     pitch_accel_radps2: float           # ω̇(t_k⁻) with fin_applied_rad
-    b0_radps2: float                    # b0(t_k) the lumped disturbance is taken with
-    lumped_disturbance_radps2: float    # f = ω̇ − b0 fin_applied (eqs. 7-8 as the ESO sees it)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -417,52 +415,6 @@ def plant_step(p, s, fin_cmd_rad):
     return PlantState(s.k + 1, v, th, w, ph, al, fin_act, fin_cmd_rad, u, fin_rate), STATUS_OK
 
 
-# ---------------------------------------------------------------------------------------------
-# The nominal trajectory of the design schedule (hsv_plant.schedule)
-
-NOMINAL_STEP_S = 0.01   # RK4 step of the nominal trajectory (the loop's sample period)
-
-
-@njit(inline='always')
-def _nominal_rhs(p, ref, t, speed, theta, h):
-    """(V̇, θ̇, ḣ, status) of eq. (1) for the nominal vehicle flown with the pitch on the
-    reference (α = φ_r − θ), the moment trimmed at that α (ω = 0, no M_gz)."""
-    alpha = reference_sample(ref, t)[0] - theta
-    fin = moment_trim_fin_rad(alpha, 0.0, speed, p.chord_m, p.fin_slope_per_rad)
-    d = state_derivative(t, speed, theta, 0.0, theta + alpha, h, 0.0, fin, p)
-    return d[0], d[1], d[4], d[6]
-
-
-@njit
-def nominal_trajectory(p, ref, speed_mps, theta_rad, altitude_m, times_s, step_s):
-    """(V, θ, h) of the nominal trajectory at each of ``times_s`` (increasing, >= 0), from
-    (V, θ, h) at t = 0: classical RK4 of ``step_s``, each interval's step shortened to land
-    on its time. Returns (states (n, 3), status, t of the failing step)."""
-    out = np.full((times_s.shape[0], 3), np.nan)
-    t, v, th, h = 0.0, speed_mps, theta_rad, altitude_m
-    for i in range(times_s.shape[0]):
-        n = int(math.ceil((times_s[i] - t) / step_s - 1e-9))
-        dt = (times_s[i] - t) / n if n > 0 else 0.0
-        for j in range(n):
-            ta = t + j * dt
-            a1, b1, c1, s1 = _nominal_rhs(p, ref, ta, v, th, h)
-            a2, b2, c2, s2 = _nominal_rhs(p, ref, ta + 0.5 * dt, v + 0.5 * dt * a1,
-                                          th + 0.5 * dt * b1, h + 0.5 * dt * c1)
-            a3, b3, c3, s3 = _nominal_rhs(p, ref, ta + 0.5 * dt, v + 0.5 * dt * a2,
-                                          th + 0.5 * dt * b2, h + 0.5 * dt * c2)
-            a4, b4, c4, s4 = _nominal_rhs(p, ref, ta + dt, v + dt * a3, th + dt * b3,
-                                          h + dt * c3)
-            status = s1 | s2 | s3 | s4
-            if status != STATUS_OK:
-                return out, status, ta
-            v += dt / 6.0 * (a1 + 2.0 * (a2 + a3) + a4)
-            th += dt / 6.0 * (b1 + 2.0 * (b2 + b3) + b4)
-            h += dt / 6.0 * (c1 + 2.0 * (c2 + c3) + c4)
-        t = times_s[i]
-        out[i, 0], out[i, 1], out[i, 2] = v, th, h
-    return out, STATUS_OK, 0.0
-
-
 @njit
 def validity_mask(alpha_rad, mach, altitude_m, box):
     """Bits (BOX_ALPHA, BOX_MACH, BOX_ALTITUDE) of the fit box ``box`` = (α_lo, α_hi, M_lo,
@@ -478,12 +430,11 @@ def validity_mask(alpha_rad, mach, altitude_m, box):
 
 
 @njit(inline='always')
-def plant_sample(p, b0_table, s, noise_pitch_rad, noise_rate_radps):
+def plant_sample(p, s, noise_pitch_rad, noise_rate_radps):
     """The sample at t_k = seconds(k T_ns), the time of its stamp (outputs of the plant node),
     and a status code.
 
-    The fin applied at t_k is the one that acted over [t_k−1, t_k]; ω̇ is its left limit, and
-    the true lumped disturbance is f = ω̇ − b0(t_k) δ_applied (eqs. 7-8 as the ESO sees it).
+    The fin applied at t_k is the one that acted over [t_k−1, t_k]; ω̇ is its left limit.
     """
     t = seconds(s.k * p.sample_time_ns)
     v, th, w, ph, h = (s.speed_mps, s.flight_path_rad, s.pitch_rate_radps, s.pitch_rad,
@@ -504,60 +455,9 @@ def plant_sample(p, b0_table, s, noise_pitch_rad, noise_rate_radps):
     if status != 0:
         nan = math.nan
         return PlantSample(s.k, t, nan, nan, s.fin_command_rad, fin_applied, fin_rate, v, th, h,
-                           w, ph, ph - th, nan, nan, nan, nan, nan, nan), status
+                           w, ph, ph - th, nan, nan, nan, nan), status
     rho, sound = density_and_speed_of_sound(h)
     qbar = 0.5 * rho * v * v
-    b0 = b0_radps2(b0_table, t, qbar)
-    omega_dot = d[2]
     return PlantSample(s.k, t, ph + noise_pitch_rad, w + noise_rate_radps, s.fin_command_rad,
                        fin_applied, fin_rate, v, th, h, w, ph, ph - th, qbar, v / sound,
-                       disturbance_moment_nm(t, p), omega_dot, b0,
-                       omega_dot - b0 * fin_applied), STATUS_OK
-
-
-# ---------------------------------------------------------------------------------------------
-# Trim
-
-
-@njit
-def trim_newton(p, altitude_m, speed_mps, flight_path_rad, alpha0_rad, fin0_rad,
-                tolerance, max_iterations):
-    """(α, δ, θ̇ residual, ω̇ residual, V̇, iterations, status): θ̇ = 0 and ω̇ = 0 of eq. (1)
-    with ω = 0 and no M_gz, by Newton's method on the analytic partials of the fits.
-
-    ``p`` must carry no disturbance and a fin limit wider than any trim (the Python layer
-    passes ±90°). Iterates until the Newton step is below 1e-15 (relative), at most
-    ``max_iterations`` times; for these fits (C_L linear in α, C_M affine in δ) that takes
-    two or three. The status is STATUS_NO_TRIM if a residual stays above ``tolerance``.
-    """
-    alpha = alpha0_rad
-    fin = fin0_rad
-    h = altitude_m
-    speed = speed_mps
-    theta = flight_path_rad
-    if not altitude_in_table(h):
-        return alpha, fin, math.nan, math.nan, math.nan, 0, STATUS_ALTITUDE_RANGE
-    q_s = p.half_area_m2 * density_kgpm3(h) * speed * speed
-    it = 0
-    while it < max_iterations:
-        it += 1
-        d = state_derivative(0.0, speed, theta, 0.0, theta + alpha, h, 0.0, fin, p)
-        if d[6] != 0:
-            return alpha, fin, math.nan, math.nan, math.nan, it, d[6]
-        dcl, dcm_da, _dcm_dw, dcm_dd = aero_partials(alpha, 0.0, speed, p.chord_m,
-                                                     p.fin_slope_per_rad)
-        j11 = q_s * dcl * p.inv_mass_per_kg / speed          # ∂θ̇/∂α (∂θ̇/∂δ = 0)
-        j21 = q_s * p.chord_m * dcm_da * p.inv_inertia_per_kgm2
-        j22 = q_s * p.chord_m * dcm_dd * p.inv_inertia_per_kgm2
-        d_alpha = -d[1] / j11
-        d_fin = -(d[2] + j21 * d_alpha) / j22
-        alpha += d_alpha
-        fin += d_fin
-        if (abs(d_alpha) <= 1e-15 * max(1.0, abs(alpha))
-                and abs(d_fin) <= 1e-15 * max(1.0, abs(fin))):
-            break
-    d = state_derivative(0.0, speed, theta, 0.0, theta + alpha, h, 0.0, fin, p)
-    if d[6] != 0:
-        return alpha, fin, math.nan, math.nan, math.nan, it, d[6]
-    status = STATUS_OK if abs(d[1]) <= tolerance and abs(d[2]) <= tolerance else STATUS_NO_TRIM
-    return alpha, fin, d[1], d[2], d[0], it, status
+                       disturbance_moment_nm(t, p), d[2]), STATUS_OK

@@ -9,7 +9,8 @@ sample is due (1.0 = real time); the rest of the loop is paced by it. After the 
 idles until shut down. There is no loop timer.
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
-    import hsv_msgs_py.quiet_start  # noqa: F401
+    from hsv_msgs_py import stop_signals
+    stop_signals.defer()
 
 import sys
 import time
@@ -50,7 +51,7 @@ class PlantNode(HsvNode):
                                                   T.qos_profile(T.READY.qos))
         off = cfg.unrecorded_topics
         true_subs = T.expected_subscribers(     # recorder (+ the ESO for a live b0)
-            T.TRUE_STATE, off, 1 + (cfg.b0.source == 'live'))
+            T.TRUE_STATE, off, cfg.true_state_subscribers)
         self.gate = ReadyGate(self, [(self.clock_pub, T.expected_subscribers(T.CLOCK, off, 1)),
                                      (self.true_pub, true_subs),
                                      (self.meas_pub, T.expected_subscribers(

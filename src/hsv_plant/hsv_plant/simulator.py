@@ -2,16 +2,17 @@
 
 Discrete-time contract (lock-step, zero-order hold)::
 
-    sim = PlantSimulator(PlantConfig(), 0.01, InitialCondition())
+    sim = PlantSimulator(PlantConfig(), 0.01, InitialState(...))
     s0 = sim.sample()            # sample at t_0 (measured pitch and rate, true state)
     sim.step(fin_cmd_rad)        # fin held over [t_0, t_1), fixed-step RK4 (``substeps``)
     s1 = sim.sample()            # sample at t_1 ...
 
 Equations: :mod:`hsv_plant.kernels` (eq. 1 with the fits of eq. 2; the command limited by
 σ(δ)δ of eq. 9); the offline runner and the batch engine run the same kernels in a compiled
-loop. The fin before the first command is the trim fin. ``sample()`` also gives the true lumped
-disturbance of eqs. (7)-(8) as the ESO (eq. 15) with input gain b0 sees it: f = ω̇ − b0 · δ_applied,
-where ω̇ is the left limit at t_k (the fin of the interval that ended).
+loop. The fin before the first command is the initial state's (the trim fin of a trimmed start).
+``sample()`` gives what is physical at t_k, including ω̇ as the left limit at t_k (the fin of the
+interval that ended); the initial state is data (:class:`InitialState`), trimmed by the run when
+its scenario asks for that (``hsv_design.initial``).
 
 Actuator: ideal (default); first-order lag with optional rate limit (``actuator_time_constant_s``
 > 0, the actuator output is a 6th state); or a pure rate limit (time constant 0, rate limit > 0:
@@ -31,60 +32,48 @@ from collections.abc import Sequence
 import numpy as np
 
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.config import param, validate
-from hsv_msgs_py.kernels import B0_LIVE, B0Table, as_float_array
+from hsv_msgs_py.config import REQUIRED, param, validate
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import ALTITUDE_RANGE_M
 from hsv_plant.dynamics import PlantConfig, compile_plant, state_derivative, status_message
 from hsv_plant.kernels import PlantSample, PlantState
-from hsv_plant.linearize import fin_effectiveness_radps2
-from hsv_plant.trim import TrimPoint, moment_trim_fin_rad, trim
 from hsv_plant.vehicle import BOX_NAMES, FIT_BOX, WingedCone, validity_text
 
-__all__ = ['InitialCondition', 'PlantSample', 'PlantSimulator', 'NoiseStream', 'predraw_noise',
-           'live_b0_table', 'initial_plant_state']
+__all__ = ['InitialState', 'PlantSample', 'PlantSimulator', 'NoiseStream', 'predraw_noise',
+           'initial_plant_state']
 
 NOISE_BLOCK = 1024                # normals drawn per refill (pitch, rate alternate)
 RK4_MAX_STEP_OVER_TAU = 2.5       # RK4 is stable for h/τ < 2.78 on the actuator lag
 
 
 @dataclasses.dataclass(frozen=True)
-class InitialCondition:
-    """Initial flight condition (ω = 0). With ``trim`` α and δ come from :func:`trim`."""
+class InitialState:
+    """The plant's state at t = 0 (SI, radians), as the run gives it (ROS parameters
+    ``initial.*`` of node ``plant``): the scenario's initial condition, trimmed for the plant's
+    own mass and inertia when it asks for that (``hsv_design.initial.initial_state``, computed
+    once for the run: the reference starts at the same pitch)."""
 
-    altitude_m: float = param(33528.0, unit='m', doc='initial geometric altitude',
+    speed_mps: float = param(REQUIRED, unit='m/s', doc='speed V at t = 0', lo=0.0,
+                             lo_open=True)
+    flight_path_rad: float = param(REQUIRED, unit='rad', doc='flight-path angle theta at t = 0',
+                                   lo=-math.pi / 2, hi=math.pi / 2)
+    pitch_rate_radps: float = param(0.0, unit='rad/s', doc='pitch rate omega at t = 0')
+    pitch_rad: float = param(REQUIRED, unit='rad', doc='pitch phi = theta + alpha at t = 0',
+                             lo=-math.pi, hi=math.pi)
+    altitude_m: float = param(REQUIRED, unit='m', doc='geometric altitude at t = 0',
                               lo=ALTITUDE_RANGE_M[0], hi=ALTITUDE_RANGE_M[1])
-    speed_mps: float = param(4590.0, unit='m/s', doc='initial speed', lo=0.0, lo_open=True)
-    flight_path_deg: float = param(0.0, unit='deg', doc='initial flight-path angle theta',
-                                   lo=-90.0, hi=90.0)
-    trim: bool = param(True, doc='start trimmed (alpha and fin from trim(), pitch = theta + '
-                                 'alpha) for the plant mass and inertia')
-    alpha_deg: float = param(0.0, unit='deg', doc='initial angle of attack when trim is false',
-                             lo=-90.0, hi=90.0)
-    fin_deg: float = param(0.0, unit='deg', doc='initial fin when trim is false',
-                           lo=-90.0, hi=90.0)
+    fin_rad: float = param(REQUIRED, unit='rad', doc='fin before the first command (the trim '
+                           'fin of a trimmed start), within the fin limit', lo=-math.pi / 2,
+                           hi=math.pi / 2)
 
     def __post_init__(self) -> None:
         validate(self)
 
     @property
-    def flight_path_rad(self) -> float:
-        return math.radians(self.flight_path_deg)
-
-    @property
-    def alpha_rad(self) -> float:
-        return math.radians(self.alpha_deg)
-
-    @property
-    def fin_rad(self) -> float:
-        return math.radians(self.fin_deg)
-
-
-def live_b0_table(vehicle: WingedCone = WingedCone()) -> B0Table:
-    """b0 = a4 = q̄ S c̄ c_e / J_z of the nominal vehicle from the live q̄ (the plant's default
-    for reporting the lumped disturbance)."""
-    return B0Table(B0_LIVE, as_float_array([0.0]), as_float_array([0.0]),
-                   fin_effectiveness_radps2(1.0, vehicle))
+    def state(self) -> tuple[float, float, float, float, float]:
+        """(V, θ, ω, φ, h)."""
+        return (self.speed_mps, self.flight_path_rad, self.pitch_rate_radps, self.pitch_rad,
+                self.altitude_m)
 
 
 class NoiseStream:
@@ -121,36 +110,27 @@ def predraw_noise(config: PlantConfig, n_samples: int) -> np.ndarray:
     return out
 
 
-def initial_plant_state(config: PlantConfig, initial: InitialCondition | Sequence[float],
+def initial_plant_state(config: PlantConfig, initial: InitialState | Sequence[float],
                         vehicle: WingedCone = WingedCone(),
-                        initial_fin_rad: float | None = None,
-                        trim_point: TrimPoint | None = None
-                        ) -> tuple[PlantState, TrimPoint | None]:
-    """The plant state at k = 0 and the trim it came from (None if not trimmed).
+                        initial_fin_rad: float | None = None) -> PlantState:
+    """The plant state at k = 0.
 
-    ``initial`` is an :class:`InitialCondition` (trimmed for the plant's own mass and inertia
-    when ``trim`` is true; ``trim_point`` may pass that trim in if already solved) or a raw
-    state (V, θ, ω, φ, h), whose fin defaults to the moment trim at its α and ω.
+    ``initial`` is an :class:`InitialState` (its fin is the one held before the first command)
+    or a raw state (V, θ, ω, φ, h), whose fin defaults to the moment trim at its α and ω
+    (ω̇ = 0 without M_gz).
     """
-    tp = None
-    if isinstance(initial, InitialCondition):
+    if isinstance(initial, InitialState):
         if initial_fin_rad is not None:
-            raise ValueError('initial_fin_rad is only for a raw initial state; use '
-                             'InitialCondition.fin_deg with trim false')
-        theta = initial.flight_path_rad
-        if initial.trim:
-            tp = trim_point or trim(initial.altitude_m, initial.speed_mps, theta, vehicle,
-                                    config.earth, config.mass_scale, config.inertia_scale)
-            alpha, fin0 = tp.alpha_rad, tp.fin_rad
-        else:
-            alpha, fin0 = initial.alpha_rad, initial.fin_rad
-        x = (initial.speed_mps, theta, 0.0, theta + alpha, initial.altitude_m)
+            raise ValueError('initial_fin_rad is only for a raw initial state; an InitialState '
+                             'carries its fin_rad')
+        x, fin0 = initial.state, initial.fin_rad
     else:
         x = tuple(float(v) for v in initial)
         if len(x) != 5:
             raise ValueError(f'initial state must be (V, theta, omega, phi, h), got {len(x)} '
                              'values')
-        fin0 = (moment_trim_fin_rad(x[3] - x[1], x[2], x[0], vehicle)
+        fin0 = (K.moment_trim_fin_rad(x[3] - x[1], x[2], x[0], vehicle.chord_m,
+                                      vehicle.fin_moment_slope_per_rad)
                 if initial_fin_rad is None else float(initial_fin_rad))
         if not math.isfinite(fin0):
             raise ValueError(f'initial fin {fin0!r} rad is not finite')
@@ -158,22 +138,19 @@ def initial_plant_state(config: PlantConfig, initial: InitialCondition | Sequenc
         raise ValueError(f'initial fin {math.degrees(fin0):.4g} deg exceeds the fin limit '
                          f'{config.fin_limit_deg:g} deg')
     x = tuple(float(v) for v in x)
-    return PlantState(0, *x, float(fin0), float(fin0), float(fin0), 0.0), tp
+    return PlantState(0, *x, float(fin0), float(fin0), float(fin0), 0.0)
 
 
 class PlantSimulator:
-    """Fixed-step RK4 plant with ZOH fin, noise, actuator options and the true disturbance.
+    """Fixed-step RK4 plant with ZOH fin, noise and actuator options.
 
-    ``initial`` is an :class:`InitialCondition` or a raw state (V, θ, ω, φ, h) (see
-    :func:`initial_plant_state`). ``b0`` is the observer's input gain table, used only for the
-    true lumped disturbance (default: the live nominal a4 = q̄ S c̄ c_e / J_z).
+    ``initial`` is an :class:`InitialState` or a raw state (V, θ, ω, φ, h) (see
+    :func:`initial_plant_state`).
     """
 
     def __init__(self, config: PlantConfig, sample_time_s: float,
-                 initial: InitialCondition | Sequence[float] = InitialCondition(),
-                 vehicle: WingedCone = WingedCone(), b0: B0Table | None = None,
-                 initial_fin_rad: float | None = None,
-                 trim_point: TrimPoint | None = None) -> None:
+                 initial: InitialState | Sequence[float], vehicle: WingedCone = WingedCone(),
+                 initial_fin_rad: float | None = None) -> None:
         if not isinstance(config, PlantConfig):
             raise TypeError(f'config must be a PlantConfig, not {type(config).__name__}')
         if isinstance(sample_time_s, bool) or not isinstance(sample_time_s, (int, float)) \
@@ -183,7 +160,6 @@ class PlantSimulator:
         self.vehicle = vehicle
         self.sample_time_s = float(sample_time_s)
         self.params = p = compile_plant(config, self.sample_time_s, vehicle)
-        self.b0 = b0 if b0 is not None else live_b0_table(vehicle)
         if p.actuator == K.ACT_LAG:
             step = self.sample_time_s / config.substeps
             if step / config.actuator_time_constant_s > RK4_MAX_STEP_OVER_TAU:
@@ -191,8 +167,7 @@ class PlantSimulator:
                     f'plant.actuator_time_constant_s = {config.actuator_time_constant_s!r} s is '
                     f'too short for the RK4 step {step:g} s (needs step/tau <= '
                     f'{RK4_MAX_STEP_OVER_TAU}); raise plant.substeps')
-        self._state, self.trim_point = initial_plant_state(config, initial, vehicle,
-                                                           initial_fin_rad, trim_point)
+        self._state = initial_plant_state(config, initial, vehicle, initial_fin_rad)
         state_derivative(0.0, self.state, self._state.fin_held_rad, p)   # validates the start
         self._noise = NoiseStream(config)
         self._warnings: list[str] = []
@@ -201,7 +176,7 @@ class PlantSimulator:
 
     def _make_sample(self) -> PlantSample:
         noise_pitch, noise_rate = self._noise.next()
-        s, status = K.plant_sample(self.params, self.b0, self._state, noise_pitch, noise_rate)
+        s, status = K.plant_sample(self.params, self._state, noise_pitch, noise_rate)
         if status != K.STATUS_OK:
             raise ValueError(status_message(status, f'at t = {self.t_s:.3f} s'))
         mask = K.validity_mask(s.alpha_rad, s.mach, s.altitude_m, FIT_BOX) & ~self._box_seen

@@ -4,11 +4,9 @@ Verifies: every kernel of the module has cases here, and each compiled kernel re
 what its ``.py_func`` returns (NamedTuples field by field) on representative and edge inputs:
 fin saturation beyond ±limit, flat and spherical Earth, the disturbance moment, the actuator
 lag (with and without its rate limit) and the pure rate limit (ramp inside a sample, ramp over
-the whole sample, hold), measurement noise passed in, scheduled and live b0, altitudes outside
-the atmosphere table, non-finite inputs and V <= 0 (their status codes), the fit-box bits
-(inside, each bit, NaN) and the trim Newton kernel (converged, not converged, bad inputs). Also:
-trim() (the Newton kernel) equals scipy.optimize.root (hybr) on the same residuals for flat and
-spherical Earth, several mass/inertia scales and flight conditions, in a handful of iterations.
+the whole sample, hold), measurement noise passed in, altitudes outside
+the atmosphere table, non-finite inputs and V <= 0 (their status codes) and the fit-box bits
+(inside, each bit, NaN). (The trim Newton kernel and the nominal trajectory are hsv_design's.)
 """
 from __future__ import annotations
 
@@ -16,35 +14,23 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import root
 
-from hsv_msgs_py.kernel_testing import (
+from hsv_plant import kernels as K
+from hsv_plant.dynamics import PlantConfig, compile_plant
+from hsv_plant.kernels import PlantState
+from hsv_plant.simulator import initial_plant_state
+from hsv_plant.vehicle import FIT_BOX, WingedCone
+from hsv_testing.kernels import (
     assert_compiled_equals_py_func,
     case_registry,
     result_difference,
 )
-from hsv_msgs_py.kernel_testing import kernels_of as _kernels
-from hsv_msgs_py.kernels import B0_SCHEDULE, B0Table, as_float_array
-from hsv_plant import kernels as K
-from hsv_plant.dynamics import PlantConfig, compile_plant, state_derivative
-from hsv_plant.kernels import PlantState
-from hsv_plant.simulator import InitialCondition, initial_plant_state, live_b0_table
-from hsv_plant.trim import TRIM_RESIDUAL_TOLERANCE, trim, trim_guess, trim_params
-from hsv_plant.vehicle import FIT_BOX, WingedCone
+from hsv_testing.kernels import kernels_of as _kernels
 
 # No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
 # .py_func, so the two agree bit for bit (hsv_msgs_py.kernels docstring); the brief's bound is
 # 1e-12, exact equality holds and is what is asserted.
 KERNEL_TOL = 0.0
-# trim() vs scipy's hybr (xtol 1e-15) on the same residuals: both converge to the root to
-# ~1e-16 relative; the brief's bound.
-SCIPY_TRIM_TOL_RAD = 1e-10
-# Newton on these fits (C_L linear in α, C_M affine in δ) converges in two or three steps from
-# the lift-balance guess (one when that guess is already exact, flat Earth): "a handful".
-TRIM_MAX_NEWTON_STEPS = 5
-# scipy.optimize.root (hybr) statuses that may end a search at xtol 1e-15: 1 converged, 3 xtol
-# too small, 5 not making progress (the last two once the iterate sits on the root to rounding).
-SCIPY_ACCEPTED_STATUS = (1, 3, 5)
 
 T_S = 0.01
 VEHICLE = WingedCone()
@@ -73,7 +59,8 @@ P_RATE = params(actuator_rate_limit_degps=20.0)
 P_RATE_SUB = params(actuator_rate_limit_degps=20.0, substeps=4)
 RATE = math.radians(20.0)
 
-S0, _TP = initial_plant_state(PlantConfig(), InitialCondition())
+# Near the design point's trim (α = 3.3°, level), the fin trimming the moment there.
+S0 = initial_plant_state(PlantConfig(), (4590.0, 0.0, 0.0, math.radians(3.3), 33_528.0))
 FIN0 = S0.fin_held_rad
 X = (4590.0, math.radians(1.5), 0.02, math.radians(5.0), 33_528.0)   # (V, θ, ω, φ, h)
 FIN = math.radians(-0.7)
@@ -92,9 +79,6 @@ def _advance(p, s, fin, n):
 
 S_LAG = _advance(P_LAG, S0, FIN0 + math.radians(2.0), 3)          # actuator mid-response
 S_RAMP = _advance(P_RATE, S0, FIN0 + math.radians(3.0), 4)         # ramping, rate at the limit
-B0_LIVE_TABLE = live_b0_table()
-B0_SCHEDULE_TABLE = B0Table(B0_SCHEDULE, as_float_array([0.0, 0.02, 0.05]),
-                            as_float_array([2.8, 2.6, 2.5]), 0.0)
 H_TOP = K.ATM_H_HI_M
 NAN, INF = math.nan, math.inf
 
@@ -294,7 +278,7 @@ def _sample_is(expected_status, nan_outputs=False):
     def check(result):
         out, status = result
         assert status == expected_status, f'status {status} instead of {expected_status}'
-        assert math.isnan(out.lumped_disturbance_radps2) == nan_outputs
+        assert math.isnan(out.pitch_accel_radps2) == nan_outputs
     return check
 
 
@@ -302,25 +286,19 @@ def _sample_is(expected_status, nan_outputs=False):
 def _():
     s = state()
     return [
-        ('trimmed, live b0', (P_FLAT, B0_LIVE_TABLE, S0, 0.0, 0.0), _sample_is(K.STATUS_OK)),
-        ('noise passed in', (P_FLAT, B0_LIVE_TABLE, s, 1.3e-3, -2.1e-3),
+        ('near the trim', (P_FLAT, S0, 0.0, 0.0), _sample_is(K.STATUS_OK)),
+        ('noise passed in', (P_FLAT, s, 1.3e-3, -2.1e-3), _sample_is(K.STATUS_OK)),
+        ('late sample', (P_FLAT, state(k=900), 0.0, 0.0), _sample_is(K.STATUS_OK)),
+        ('disturbance, spherical', (P_DISTURBED, s, 0.0, 0.0), _sample_is(K.STATUS_OK)),
+        ('lag actuator', (P_LAG, S_LAG, 1e-4, 1e-4), _sample_is(K.STATUS_OK)),
+        ('lag actuator beyond the limit', (P_LAG, state(fin_act=0.9), 0.0, 0.0),
          _sample_is(K.STATUS_OK)),
-        ('scheduled b0, inside the table', (P_FLAT, B0_SCHEDULE_TABLE, s, 0.0, 0.0),
-         _sample_is(K.STATUS_OK)),
-        ('scheduled b0, after the table', (P_FLAT, B0_SCHEDULE_TABLE, state(k=900), 0.0, 0.0),
-         _sample_is(K.STATUS_OK)),
-        ('disturbance, spherical', (P_DISTURBED, B0_LIVE_TABLE, s, 0.0, 0.0),
-         _sample_is(K.STATUS_OK)),
-        ('lag actuator', (P_LAG, B0_LIVE_TABLE, S_LAG, 1e-4, 1e-4), _sample_is(K.STATUS_OK)),
-        ('lag actuator beyond the limit', (P_LAG, B0_LIVE_TABLE, state(fin_act=0.9), 0.0,
-                                           0.0), _sample_is(K.STATUS_OK)),
-        ('rate actuator, ramping', (P_RATE, B0_SCHEDULE_TABLE, S_RAMP, 0.0, 0.0),
-         _sample_is(K.STATUS_OK)),
-        ('state NaN', (P_FLAT, B0_LIVE_TABLE, state(x=(X[0], NAN, *X[2:])), 0.0, 0.0),
+        ('rate actuator, ramping', (P_RATE, S_RAMP, 0.0, 0.0), _sample_is(K.STATUS_OK)),
+        ('state NaN', (P_FLAT, state(x=(X[0], NAN, *X[2:])), 0.0, 0.0),
          _sample_is(K.STATUS_STATE_NOT_FINITE, True)),
-        ('V < 0', (P_RATE, B0_LIVE_TABLE, state(x=(-1.0, *X[1:])), 0.0, 0.0),
+        ('V < 0', (P_RATE, state(x=(-1.0, *X[1:])), 0.0, 0.0),
          _sample_is(K.STATUS_SPEED_NOT_POSITIVE, True)),
-        ('h above the table', (P_LAG, B0_LIVE_TABLE, state(x=X[:4] + (9e4,)), 0.0, 0.0),
+        ('h above the table', (P_LAG, state(x=X[:4] + (9e4,)), 0.0, 0.0),
          _sample_is(K.STATUS_ALTITUDE_RANGE, True)),
     ]
 
@@ -346,72 +324,6 @@ def _():
             assert result == mask
         return check
     return [(label, (*args, FIT_BOX), expect(mask)) for label, args, mask in cases_]
-
-
-def _trim_is(expected_status, max_steps=None):
-    def check(result):
-        assert result[-1] == expected_status, f'status {result[-1]} instead of {expected_status}'
-        if max_steps is not None:
-            assert result[5] <= max_steps
-    return check
-
-
-@cases('trim_newton')
-def _():
-    flat, sph, heavy = trim_params(), trim_params('spherical'), trim_params('flat', 1.2, 0.8)
-    g_flat = trim_guess(flat, 33_528.0, 4590.0, 0.0)
-    g_sph = trim_guess(sph, 33_528.0, 4590.0, 0.0)
-    g_heavy = trim_guess(heavy, 36_000.0, 4400.0, math.radians(-1.0))
-    tol = TRIM_RESIDUAL_TOLERANCE
-    return [
-        ('flat, lift-balance guess', (flat, 33_528.0, 4590.0, 0.0, *g_flat, tol, 50),
-         _trim_is(K.STATUS_OK, TRIM_MAX_NEWTON_STEPS)),
-        ('spherical', (sph, 33_528.0, 4590.0, 0.0, *g_sph, tol, 50),
-         _trim_is(K.STATUS_OK, TRIM_MAX_NEWTON_STEPS)),
-        ('heavy, descending', (heavy, 36_000.0, 4400.0, math.radians(-1.0), *g_heavy, tol, 50),
-         _trim_is(K.STATUS_OK, TRIM_MAX_NEWTON_STEPS)),
-        ('zero guess', (sph, 33_528.0, 4590.0, 0.0, 0.0, 0.0, tol, 50),
-         _trim_is(K.STATUS_OK, TRIM_MAX_NEWTON_STEPS)),
-        ('zero guess, one step only', (flat, 33_528.0, 4590.0, 0.0, 0.0, 0.0, tol, 1),
-         _trim_is(K.STATUS_NO_TRIM)),
-        ('altitude above the table', (flat, 9e4, 4590.0, 0.0, *g_flat, tol, 50),
-         _trim_is(K.STATUS_ALTITUDE_RANGE)),
-        ('altitude NaN', (flat, NAN, 4590.0, 0.0, *g_flat, tol, 50),
-         _trim_is(K.STATUS_ALTITUDE_RANGE)),
-        ('V < 0', (flat, 33_528.0, -4590.0, 0.0, *g_flat, tol, 50),
-         _trim_is(K.STATUS_SPEED_NOT_POSITIVE)),
-        ('V NaN', (flat, 33_528.0, NAN, 0.0, *g_flat, tol, 50),
-         _trim_is(K.STATUS_STATE_NOT_FINITE)),
-    ]
-
-
-def _reentry(phi0: float = 0.0576, transition_s: float = 10.0):
-    from hsv_reference.profiles import reentry_profile
-    return reentry_profile(phi0, transition_s).params
-
-
-@cases('_nominal_rhs')
-def _():
-    p = params()
-    ref = _reentry()
-    return [('at trim', (p, ref, 0.0, 4590.0, 0.0, 33_528.0), ok),
-            ('in a transition', (p, ref, 25.0, 4580.0, 0.001, 33_600.0), ok),
-            ('above the table', (p, ref, 5.0, 4590.0, 0.0, 9e4),
-             lambda r: r[-1] == K.STATUS_ALTITUDE_RANGE)]
-
-
-@cases('nominal_trajectory')
-def _():
-    p, sph = params(), params(earth='spherical')
-    ref = _reentry()
-    times = as_float_array([0.0, 35.0, 45.0, 150.0])
-    return [('flat, 0.01 s steps', (p, ref, 4590.0, 0.0, 33_528.0, times, 0.01),
-             lambda r: r[1] == K.STATUS_OK and r[0][0, 2] == 33_528.0),
-            ('spherical, odd step', (sph, ref, 4590.0, 0.0, 33_528.0, times, 0.0137),
-             lambda r: r[1] == K.STATUS_OK),
-            ('a dive leaves the table', (p, _reentry(-0.8), 4590.0, -0.8, 33_528.0,
-                                         as_float_array([0.0, 100.0]), 0.01),
-             lambda r: r[1] == K.STATUS_ALTITUDE_RANGE and 0.0 < r[2] < 100.0)]
 
 
 def test_every_kernel_has_cases():
@@ -441,47 +353,7 @@ def test_rate_limited_step_integrates_both_pieces():
 
 def test_kernel_statuses_are_distinct_bits():
     bits = [K.STATUS_STATE_NOT_FINITE, K.STATUS_FIN_NOT_FINITE, K.STATUS_SPEED_NOT_POSITIVE,
-            K.STATUS_ALTITUDE_RANGE, K.STATUS_NO_TRIM]
+            K.STATUS_ALTITUDE_RANGE]
     assert K.STATUS_OK == 0 and all(b & (b - 1) == 0 for b in bits)
     assert len(set(bits)) == len(bits)
     assert len({K.BOX_ALPHA, K.BOX_MACH, K.BOX_ALTITUDE}) == 3
-
-
-# -- trim against scipy ------------------------------------------------------------------------
-
-TRIM_CONDITIONS = [(33_528.0, 4590.0, 0.0), (36_000.0, 4400.0, -1.0), (30_000.0, 4200.0, 1.5),
-                   (40_000.0, 4800.0, 0.5)]
-SCALES = [(1.0, 1.0), (0.8, 1.2), (1.2, 0.8), (0.9, 1.1), (1.1, 0.9)]
-
-
-@pytest.mark.parametrize('earth', ['flat', 'spherical'])
-@pytest.mark.parametrize('mass_scale, inertia_scale', SCALES)
-@pytest.mark.parametrize('altitude_m, speed_mps, flight_path_deg', TRIM_CONDITIONS)
-def test_trim_equals_scipy_root(earth, mass_scale, inertia_scale, altitude_m, speed_mps,
-                                flight_path_deg):
-    theta = math.radians(flight_path_deg)
-    tp = trim(altitude_m, speed_mps, theta, earth=earth, mass_scale=mass_scale,
-              inertia_scale=inertia_scale)
-    p = trim_params(earth, mass_scale, inertia_scale)
-    guess = trim_guess(p, altitude_m, speed_mps, theta)
-
-    def residual(x):
-        alpha, fin = x
-        d = state_derivative(0.0, (speed_mps, theta, 0.0, theta + alpha, altitude_m), fin, p)
-        return [d[1], d[2]]
-
-    ref = root(residual, guess, method='hybr', options={'xtol': 1e-15})
-    # At xtol 1e-15 hybr often ends with "no further improvement possible" (status 3) or "not
-    # making good progress" (status 5) once it sits on the root to rounding: judge it by its
-    # residuals, not by that flag.
-    assert ref.status in SCIPY_ACCEPTED_STATUS, ref.message
-    assert max(abs(v) for v in residual(ref.x)) < TRIM_RESIDUAL_TOLERANCE
-    assert abs(tp.alpha_rad - ref.x[0]) <= SCIPY_TRIM_TOL_RAD
-    assert abs(tp.fin_rad - ref.x[1]) <= SCIPY_TRIM_TOL_RAD
-    *_, iterations, status = K.trim_newton(p, altitude_m, speed_mps, theta, *guess,
-                                           TRIM_RESIDUAL_TOLERANCE, 50)
-    assert status == K.STATUS_OK and 1 <= iterations <= TRIM_MAX_NEWTON_STEPS
-    assert abs(tp.theta_dot_residual_radps) < TRIM_RESIDUAL_TOLERANCE
-    assert abs(tp.omega_dot_residual_radps2) < TRIM_RESIDUAL_TOLERANCE
-
-

@@ -1,4 +1,4 @@
-"""hsv_plant model pieces: aerodynamic fits, atmosphere, equations of motion, linearisation.
+"""hsv_plant model pieces: aerodynamic fits, atmosphere, equations of motion.
 
 Verifies: the vehicle constants and the fits against the note's coefficient spot values; the
 analytic partials against finite differences; the fit-validity box; the US76 table (rebuilt
@@ -6,8 +6,8 @@ from ambiance it is the shipped file: the grid bit for bit, the cells up to the 
 numpy's exp and log, and that comparison sees a changed grid or cell; it matches ambiance at
 random altitudes and the note's check values; a tampered file is refused); that mass, inertia,
 disturbance, the fin limit, the actuator lag and the spherical option enter the right equations
-of eq. (1); a1..a7 against finite differences of the nonlinear derivative and a4 against the
-note; one-line errors for bad inputs; no rclpy in the math.
+of eq. (1); one-line errors for bad inputs; no rclpy in the math. (The linearisation a1..a7 is
+design work: hsv_design's tests.)
 """
 from __future__ import annotations
 
@@ -15,7 +15,6 @@ import math
 import shutil
 import subprocess
 import sys
-from decimal import Decimal
 
 import numpy as np
 import pytest
@@ -36,8 +35,6 @@ from hsv_plant.atmosphere import (
     table_change,
 )
 from hsv_plant.dynamics import PlantConfig, compile_plant, state_derivative, status_message
-from hsv_plant.linearize import fin_effectiveness_radps2, linear_coefficients
-from hsv_plant.trim import trim
 from hsv_plant.vehicle import (
     FT_M,
     SLUG_KG,
@@ -46,6 +43,7 @@ from hsv_plant.vehicle import (
     aero_partials,
     validity_violations,
 )
+from hsv_testing.printed import assert_printed
 
 VEHICLE = WingedCone()
 # ambiance chains the ICAO table's rounded layer-base pressures; the note's check values come
@@ -65,20 +63,6 @@ HAND_REL_TOL = 1e-13
 SCALE_REL_TOL = 1e-12
 # Sums and differences of O(1) and O(1e-3) terms computed two ways (rounding of the larger).
 GRAVITY_REL_TOL = 1e-9
-# a4 = q̄ S c̄ c_e / J_z computed by hand vs the module: rounding only.
-A4_REL_TOL = 1e-14
-# Half a unit of the last printed digit is itself rounded when converted from decimal.
-PRINTED_SLACK = 1e-9
-
-
-def half_unit(text: str) -> float:
-    """Half a unit in the last printed digit of a number written as text."""
-    return 0.5 * 10.0 ** Decimal(text).as_tuple().exponent
-
-
-def assert_printed(value: float, text: str) -> None:
-    """``value`` rounds to the printed ``text`` (within half a unit of its last digit)."""
-    assert abs(value - float(text)) <= half_unit(text) * (1 + PRINTED_SLACK), (value, text)
 
 
 # -- vehicle -------------------------------------------------------------------------------
@@ -399,59 +383,18 @@ def test_derivative_outside_the_atmosphere_raises_range_error():
 
 def test_status_messages_are_one_line_and_name_every_reason():
     everything = (K.STATUS_FIN_NOT_FINITE | K.STATUS_STATE_NOT_FINITE
-                  | K.STATUS_SPEED_NOT_POSITIVE | K.STATUS_ALTITUDE_RANGE | K.STATUS_NO_TRIM)
+                  | K.STATUS_SPEED_NOT_POSITIVE | K.STATUS_ALTITUDE_RANGE)
     text = status_message(everything, 'at t = 1.230 s')
     assert text.startswith('plant at t = 1.230 s: ') and '\n' not in text
-    for needle in ('fin input', 'state is not finite', 'speed', '81020', 'no trim'):
+    for needle in ('fin input', 'state is not finite', 'speed', '81020'):
         assert needle in text
     assert 'status 64' in status_message(64, 'x')
-
-
-# -- linearisation -------------------------------------------------------------------------
-
-@pytest.mark.parametrize('earth', ['flat', 'spherical'])
-@pytest.mark.parametrize('omega', [0.0, 0.03])
-def test_linear_coefficients_match_central_differences(earth, omega):
-    speed, theta, h, alpha, fin = 4500.0, math.radians(2.0), 34_000.0, math.radians(4.0), -0.01
-    params = compile_plant(PlantConfig(earth=earth, mass_scale=1.1, inertia_scale=0.9))
-    coeffs = linear_coefficients(h, speed, theta, alpha, omega, earth=earth, mass_scale=1.1,
-                                 inertia_scale=0.9)
-
-    def f(d_theta=0.0, d_alpha=0.0, d_omega=0.0, d_fin=0.0):
-        th = theta + d_theta
-        return state_derivative(0.0, (speed, th, omega + d_omega, th + alpha + d_alpha, h),
-                                fin + d_fin, params)
-
-    def central(index, key, step):
-        return (f(**{key: step})[index] - f(**{key: -step})[index]) / (2 * step)
-
-    expected = {'a1': central(2, 'd_omega', 1e-4), 'a2': central(2, 'd_alpha', 1e-6),
-                'a4': central(2, 'd_fin', 1e-6), 'a5': central(1, 'd_theta', 1e-6),
-                'a6': central(1, 'd_alpha', 1e-6), 'a7': central(1, 'd_fin', 1e-6)}
-    for name, value in expected.items():
-        assert getattr(coeffs, name) == pytest.approx(value, rel=FD_REL_TOL, abs=FD_ABS_TOL), name
-    assert coeffs.a3 == 0.0 and coeffs.a7 == 0.0
-    assert coeffs.a5 != 0.0                   # θ = 2 deg: the gravity term is exercised
-
-
-def test_a4_is_qbar_s_cbar_ce_over_jz_and_matches_the_note():
-    tp = trim(33_528.0, 4590.0, 0.0)
-    coeffs = linear_coefficients(tp.altitude_m, tp.speed_mps, 0.0, tp.alpha_rad)
-    analytic = (tp.dynamic_pressure_pa * VEHICLE.area_m2 * VEHICLE.chord_m
-                * VEHICLE.fin_moment_slope_per_rad / VEHICLE.inertia_kgm2)
-    assert coeffs.a4 == pytest.approx(analytic, rel=A4_REL_TOL)
-    assert fin_effectiveness_radps2(tp.dynamic_pressure_pa) == pytest.approx(analytic,
-                                                                             rel=A4_REL_TOL)
-    assert_printed(coeffs.a4, '2.8166')
-    assert coeffs.a1 < 0.0 < coeffs.a2            # damped, statically unstable at the trim
-    assert_printed(coeffs.a2, '0.326')            # README: a2 = +0.326 1/s²
 
 
 # -- packaging -----------------------------------------------------------------------------
 
 def test_math_modules_do_not_import_rclpy():
     code = ('import sys, hsv_plant.kernels, hsv_plant.vehicle, hsv_plant.atmosphere, '
-            'hsv_plant.dynamics, hsv_plant.simulator, hsv_plant.trim, hsv_plant.linearize, '
-            'hsv_plant.schedule, hsv_plant.core, hsv_plant.cli; '
+            'hsv_plant.dynamics, hsv_plant.simulator, hsv_plant.core; '
             'assert "rclpy" not in sys.modules, "rclpy imported"')
     subprocess.run([sys.executable, '-c', code], check=True, timeout=120)

@@ -1,46 +1,38 @@
 """hsv_plant.simulator and hsv_plant.core: the fixed-step RK4 plant over the plant kernels.
 
-Verifies: RK4 against scipy's DOP853 on the same derivative over 150 s; the trimmed start; the
-fin limit; disturbance, mass and inertia in the sampled outputs; the true lumped disturbance
-with scheduled, constant and live b0; reproducible noise, the same stream as before the
-rewrite (predraw_noise = NoiseStream = PCG64 standard normals, pitch then rate); the actuator
-lag against 1 − exp(−t/τ) and the rate limit against DOP853; fit-box warnings; one-line errors
-for bad inputs; PlantCore is the simulator with the node's timing.
+Verifies: RK4 against scipy's DOP853 on the same derivative over 150 s; a start at the
+plant's equilibrium is one (the equilibrium solved here with scipy's root on the plant's own
+derivative, independently of hsv_design's trim); the fin limit; disturbance, mass and inertia
+in the sampled outputs; reproducible noise, the same stream as before the rewrite
+(predraw_noise = NoiseStream = PCG64 standard normals, pitch then rate); the actuator lag
+against 1 − exp(−t/τ) and the rate limit against DOP853; fit-box warnings; the initial state as
+data (InitialState or a raw state); one-line errors for bad inputs; PlantCore is the simulator
+with the node's timing.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.optimize import root
 
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.b0 import B0Config, compile_b0
 from hsv_msgs_py.config import ConfigError
-from hsv_msgs_py.kernels import (
-    B0_LIVE,
-    B0_SCHEDULE,
-    B0Table,
-    as_float_array,
-    b0_radps2,
-    interp_clamped,
-)
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import AtmosphereRangeError
 from hsv_plant.core import PlantCore, PlantNodeConfig
-from hsv_plant.dynamics import PlantConfig, state_derivative
-from hsv_plant.linearize import fin_effectiveness_radps2
+from hsv_plant.dynamics import PlantConfig, compile_plant, state_derivative
 from hsv_plant.simulator import (
     NOISE_BLOCK,
-    InitialCondition,
+    InitialState,
     NoiseStream,
     PlantSimulator,
     initial_plant_state,
-    live_b0_table,
     predraw_noise,
 )
-from hsv_plant.trim import trim
 from hsv_plant.vehicle import WingedCone
 
 T_S = 0.01                         # the paper's 100 Hz
@@ -48,7 +40,7 @@ PERIOD_NS = T.sample_time_ns(1.0 / T_S)   # the same period as the stamps' integ
 VEHICLE = WingedCone()
 PITCH_ERROR_TOL_RAD = 1e-6         # the brief's bound for RK4 vs DOP853 over 150 s
 DOP853_RTOL, DOP853_ATOL = 1e-12, 1e-12
-TRIM_START_TOL = 1e-9              # trim residual tolerance (rad/s, rad/s^2)
+TRIM_START_TOL = 1e-9              # equilibrium residual tolerance (rad/s, rad/s^2)
 # RK4 on δ̇ = (u − δ)/τ with h/τ = 0.2: per-step factor 0.8187333 vs e^-0.2 = 0.8187308,
 # accumulated error at most ~6e-6 of the step; 1e-5 leaves margin.
 LAG_REL_TOL = 1e-5
@@ -62,8 +54,6 @@ NOISE_CORRELATION_LIMIT = 0.1      # 2000 independent pairs: |r| ~ 0.022 (1 sigm
 TRIM_SCALE_REL_TOL = 1e-9
 # ω after one sample of a 1° fin step scales with 1/J_z; q̄ differs slightly over the sample.
 INERTIA_RATIO_REL_TOL = 2e-3
-# ω̇ with zero fin vs ω̇ − b0 δ: the fin moment removed exactly up to rounding of ω̇.
-LUMPED_REL_TOL, LUMPED_ABS_TOL = 1e-10, 1e-13
 # At the trimmed start ω̇ is M_gz / J_z plus the trim's moment residual (~1e-19 rad/s²).
 TRIM_START_REL_TOL = 1e-9
 # M_gz at t = 37 T: sin(ω_d k T + phase) with k T rounded once.
@@ -74,14 +64,51 @@ LAG_RATE_ABS_TOL = 1e-9
 RAMP_ABS_TOL = 1e-15
 # DOP853 reference of the rate-limited run (ramp, then hold): tight to the last digits.
 DOP853_RAMP_TOL = 1e-13
-# Live b0 = (S c̄ c_e / J_z) · q̄ vs a4 = q̄ S c̄ c_e / J_z: the same product in another order.
-LIVE_B0_REL_TOL = 1e-12
 # φ = θ + α and α = φ − θ of two radians() values: one rounding each.
 INITIAL_ANGLE_ABS_TOL = 1e-15
 
 
-def trimmed(config: PlantConfig | None = None, **kwargs) -> PlantSimulator:
-    return PlantSimulator(config or PlantConfig(), T_S, InitialCondition(), **kwargs)
+# The design point (33 528 m, 4590 m/s, level) of the scenarios.
+ALTITUDE_M, SPEED_MPS = 33_528.0, 4590.0
+
+
+@functools.cache
+def equilibrium(config: PlantConfig) -> tuple[float, float]:
+    """(α, δ) with θ̇ = 0 and ω̇ = 0 at the design point, ω = 0, no M_gz: scipy's hybr on the
+    plant's derivative (a start the tests need; the product's trim is hsv_design's)."""
+    p = compile_plant(PlantConfig(mass_scale=config.mass_scale,
+                                  inertia_scale=config.inertia_scale, earth=config.earth,
+                                  fin_limit_deg=90.0), T_S)
+
+    def residual(x):
+        d = state_derivative(0.0, (SPEED_MPS, 0.0, 0.0, x[0], ALTITUDE_M), x[1], p)
+        return [d[1], d[2]]
+
+    sol = root(residual, [0.05, 0.0], method='hybr', options={'xtol': 1e-15})
+    assert max(abs(v) for v in residual(sol.x)) < TRIM_START_TOL, sol.message
+    return float(sol.x[0]), float(sol.x[1])
+
+
+def equilibrium_start(config: PlantConfig | None = None) -> InitialState:
+    """The plant's state at its own equilibrium (θ = 0, so φ = α)."""
+    alpha, fin = equilibrium(config or PlantConfig())
+    return InitialState(speed_mps=SPEED_MPS, flight_path_rad=0.0, pitch_rad=alpha,
+                        altitude_m=ALTITUDE_M, fin_rad=fin)
+
+
+START = equilibrium_start()
+
+
+class Trimmed(PlantSimulator):
+    """The simulator started at the plant's own equilibrium; ``trim_fin_rad`` its fin."""
+
+    def __init__(self, config: PlantConfig | None = None, **kwargs) -> None:
+        initial = equilibrium_start(config)
+        self.trim_alpha_rad, self.trim_fin_rad = initial.pitch_rad, initial.fin_rad
+        super().__init__(config or PlantConfig(), T_S, initial, **kwargs)
+
+
+trimmed = Trimmed
 
 
 # -- accuracy ------------------------------------------------------------------------------
@@ -97,7 +124,7 @@ def open_loop_run():
     unstable phase that amplifies every error.
     """
     sim = trimmed()
-    fin = sim.trim_point.fin_rad
+    fin = sim.trim_fin_rad
     x0 = sim.state
     n = 15_000
     pitch = [sim.sample().pitch_rad]
@@ -134,7 +161,7 @@ def test_fit_box_warnings_once_per_quantity(open_loop_run):
     assert 15.0 < t_alpha < 30.0
     quiet = trimmed()
     for _ in range(200):                           # 2 s: still near the trim
-        quiet.step(quiet.trim_point.fin_rad)
+        quiet.step(quiet.trim_fin_rad)
     assert quiet.warnings == []
 
 
@@ -143,11 +170,10 @@ def test_fit_box_warnings_once_per_quantity(open_loop_run):
 def test_trimmed_start_is_an_equilibrium_of_pitch_and_flight_path():
     sim = trimmed()
     s = sim.sample()
-    tp = sim.trim_point
     d = state_derivative(0.0, sim.state, s.fin_applied_rad, sim.params)
     assert abs(d[1]) < TRIM_START_TOL and abs(s.pitch_accel_radps2) < TRIM_START_TOL
-    assert s.fin_applied_rad == tp.fin_rad == s.fin_command_rad
-    assert s.pitch_rad == tp.alpha_rad                           # θ = 0
+    assert s.fin_applied_rad == sim.trim_fin_rad == s.fin_command_rad
+    assert s.pitch_rad == sim.trim_alpha_rad == s.alpha_rad      # θ = 0
     assert (s.k, s.t_s, s.pitch_rate_radps, s.fin_rate_radps) == (0, 0.0, 0.0, 0.0)
     assert s.pitch_measured_rad == s.pitch_rad                   # noise off by default
     assert sim.sample() is s                                     # cached until the next step
@@ -172,16 +198,15 @@ def test_command_is_limited_to_the_fin_limit():
 
 def test_mass_and_inertia_scales_reach_the_plant():
     heavy = trimmed(PlantConfig(mass_scale=1.2, inertia_scale=0.8))
-    nominal_tp = trim(33_528.0, 4590.0, 0.0)
     assert heavy.params.mass_kg == 1.2 * VEHICLE.mass_kg
     assert heavy.params.inertia_kgm2 == 0.8 * VEHICLE.inertia_kgm2
-    # The plant starts in ITS OWN trim: alpha scales with the mass (lift ∝ alpha).
-    assert heavy.sample().alpha_rad == pytest.approx(1.2 * nominal_tp.alpha_rad,
+    # Its own equilibrium: alpha scales with the mass (lift ∝ alpha).
+    assert heavy.sample().alpha_rad == pytest.approx(1.2 * START.pitch_rad,
                                                      rel=TRIM_SCALE_REL_TOL)
     # A fin step of 1 deg: ω̇ right after scales with 1/J_z of the plant.
     nominal = trimmed()
     for sim in (heavy, nominal):
-        sim.step(sim.trim_point.fin_rad + math.radians(1.0))
+        sim.step(sim.trim_fin_rad + math.radians(1.0))
     ratio = heavy.sample().pitch_rate_radps / nominal.sample().pitch_rate_radps
     assert ratio == pytest.approx(1 / 0.8, rel=INERTIA_RATIO_REL_TOL)
 
@@ -198,7 +223,7 @@ def test_disturbance_moment_in_the_sample():
     assert s0.pitch_accel_radps2 == pytest.approx(expected / (0.8 * VEHICLE.inertia_kgm2),
                                                   rel=TRIM_START_REL_TOL)
     for _ in range(37):
-        sim.step(sim.trim_point.fin_rad)
+        sim.step(sim.trim_fin_rad)
     s = sim.sample()
     assert s.disturbance_moment_nm == pytest.approx(amplitude * math.sin(0.5 * 0.37 + phase),
                                                     rel=SINE_TIME_REL_TOL)
@@ -207,58 +232,33 @@ def test_disturbance_moment_in_the_sample():
 def test_every_sample_is_timed_by_its_stamp():
     """t_k of sample k is topics.seconds(k T_ns), the float every node computes from the stamp,
     bit for bit (not k · T, which differs in the last bit at 13 % of the samples: k = 35 is
-    the first): the sample's t_s, the time of M_gz and of the b0 that f is scored with."""
+    the first): the sample's t_s and the time of M_gz."""
     cfg = PlantConfig(disturbance_amplitude_nm=1.5e6, disturbance_phase_rad=0.3)
-    table = compile_b0(B0Config())
-    sim = trimmed(cfg, b0=table)
+    sim = trimmed(cfg)
     for k in range(120):
         t = T.seconds(T.stamp_ns(k, PERIOD_NS))
         s = sim.sample()
         assert s.t_s == sim.t_s == t, k
         assert s.disturbance_moment_nm == K.disturbance_moment_nm(t, sim.params), k
-        assert s.b0_radps2 == b0_radps2(table, t, s.dynamic_pressure_pa), k
-        sim.step(sim.trim_point.fin_rad)
+        sim.step(sim.trim_fin_rad)
 
 
 def test_a_sample_time_off_the_nanosecond_grid_is_refused():
     with pytest.raises(ValueError, match='sample_time_s = 0.0033333333333333335 is not a whole '
                                          'number of nanoseconds'):
-        PlantSimulator(PlantConfig(), 1.0 / 300.0, InitialCondition())
+        PlantSimulator(PlantConfig(), 1.0 / 300.0, START)
 
 
-def test_lumped_disturbance_is_omega_dot_minus_b0_fin():
-    # A constant b0 (one-knot schedule): f = ω̇ − b0 δ_applied exactly.
-    constant = B0Table(B0_SCHEDULE, as_float_array([0.0]), as_float_array([2.5]), 0.0)
-    sim = trimmed(PlantConfig(disturbance_amplitude_nm=1.5e6), b0=constant)
-    for _ in range(50):
-        sim.step(sim.trim_point.fin_rad + 0.01)
+def test_the_sample_is_physical_only():
+    """The plant reports what is physical; the lumped disturbance the observer is scored
+    against is a metric of the run (hsv_bringup.metrics), from ω̇ and the applied fin here."""
+    assert set(K.PlantSample._fields) >= set(T.TRUE_STATE_FIELDS)
+    assert not {'b0_radps2', 'lumped_disturbance_radps2'} & set(K.PlantSample._fields)
+    sim = trimmed(PlantConfig(disturbance_amplitude_nm=1.5e6))
+    sim.step(sim.trim_fin_rad + 0.01)
     s = sim.sample()
-    assert s.b0_radps2 == 2.5
-    assert s.lumped_disturbance_radps2 == s.pitch_accel_radps2 - 2.5 * s.fin_applied_rad
-    # A schedule is read at the sample's own time t_k (its stamp's).
-    cfg = B0Config(feature_times_s=(0.0, 0.2, 1.0), a4_radps2=(2.8, 2.6, 2.0))
-    table = compile_b0(cfg)
-    scheduled = trimmed(b0=table)
-    for k in range(1, 60):
-        scheduled.step(scheduled.trim_point.fin_rad)
-        s = scheduled.sample()
-        assert s.b0_radps2 == interp_clamped(T.seconds(T.stamp_ns(k, PERIOD_NS)),
-                                             table.times_s, table.a4_radps2)
-        assert s.lumped_disturbance_radps2 == s.pitch_accel_radps2 - s.b0_radps2 \
-            * s.fin_applied_rad
-    # With the default b0 (live nominal a4) and a nominal plant, f is exactly ω̇ with zero fin:
-    # C_M is affine in the fin with slope c_e, so b0·δ removes the whole fin moment.
-    nominal = trimmed(PlantConfig(disturbance_amplitude_nm=1.5e6))
-    assert nominal.b0.mode == B0_LIVE
-    assert nominal.b0.gain_per_pa == live_b0_table().gain_per_pa == fin_effectiveness_radps2(1.0)
-    for _ in range(50):
-        nominal.step(nominal.trim_point.fin_rad + 0.01)
-    s = nominal.sample()
-    assert s.b0_radps2 == pytest.approx(fin_effectiveness_radps2(s.dynamic_pressure_pa),
-                                       rel=LIVE_B0_REL_TOL)
-    no_fin = state_derivative(s.t_s, nominal.state, 0.0, nominal.params)[2]
-    assert s.lumped_disturbance_radps2 == pytest.approx(no_fin, rel=LUMPED_REL_TOL,
-                                                        abs=LUMPED_ABS_TOL)
+    assert s.pitch_accel_radps2 == state_derivative(s.t_s, sim.state, s.fin_applied_rad,
+                                                    sim.params)[2]
 
 
 # -- noise ---------------------------------------------------------------------------------
@@ -275,7 +275,7 @@ def noisy_run(seed: int, samples_per_step: int = 1, n: int = 200) -> list[tuple[
             s = sim.sample()
         out.append((s.pitch_measured_rad - s.pitch_rad, s.pitch_rate_measured_radps
                     - s.pitch_rate_radps))
-        sim.step(sim.trim_point.fin_rad)
+        sim.step(sim.trim_fin_rad)
     return out
 
 
@@ -317,7 +317,7 @@ def test_simulator_adds_the_predrawn_noise_to_the_true_state():
         s = sim.sample()
         assert s.pitch_measured_rad == s.pitch_rad + drawn[k, 0]
         assert s.pitch_rate_measured_radps == s.pitch_rate_radps + drawn[k, 1]
-        sim.step(sim.trim_point.fin_rad)
+        sim.step(sim.trim_fin_rad)
 
 
 def test_no_noise_draws_nothing():
@@ -333,7 +333,7 @@ def test_no_noise_draws_nothing():
 def test_actuator_lag_follows_one_minus_exp(substeps):
     tau = 0.05
     sim = trimmed(PlantConfig(actuator_time_constant_s=tau, substeps=substeps))
-    fin0 = sim.trim_point.fin_rad
+    fin0 = sim.trim_fin_rad
     step = math.radians(1.0)
     worst = 0.0
     for _k in range(1, 51):
@@ -353,7 +353,7 @@ def test_actuator_lag_respects_its_rate_limit():
     sim = trimmed(PlantConfig(actuator_time_constant_s=0.05, actuator_rate_limit_degps=10.0))
     rates = []
     for _ in range(20):
-        sim.step(sim.trim_point.fin_rad + math.radians(5.0))
+        sim.step(sim.trim_fin_rad + math.radians(5.0))
         rates.append(sim.sample().fin_rate_radps)
         assert abs(rates[-1]) <= math.radians(10.0)           # clipped exactly to the limit
     assert rates[0] == math.radians(10.0)           # the limit is active, not just respected
@@ -362,7 +362,7 @@ def test_actuator_lag_respects_its_rate_limit():
 def test_pure_rate_limit_ramps_and_matches_dop853():
     rate = math.radians(20.0)
     sim = trimmed(PlantConfig(actuator_rate_limit_degps=20.0))
-    fin0 = sim.trim_point.fin_rad
+    fin0 = sim.trim_fin_rad
     delta = math.radians(1.0)                     # arrives after 0.05 s
     x0 = sim.state
     for k in range(1, 101):
@@ -388,13 +388,16 @@ def test_pure_rate_limit_ramps_and_matches_dop853():
 
 # -- initial conditions and bad inputs -------------------------------------------------------
 
-def test_untrimmed_and_raw_initial_states():
-    ic = InitialCondition(trim=False, alpha_deg=4.0, fin_deg=-0.5, flight_path_deg=1.0)
+def test_given_and_raw_initial_states():
+    ic = InitialState(speed_mps=4590.0, flight_path_rad=math.radians(1.0),
+                      pitch_rad=math.radians(5.0), altitude_m=33_528.0,
+                      fin_rad=math.radians(-0.5))
     sim = PlantSimulator(PlantConfig(), T_S, ic)
     s = sim.sample()
     assert s.alpha_rad == pytest.approx(math.radians(4.0), abs=INITIAL_ANGLE_ABS_TOL)
-    assert s.pitch_rad == pytest.approx(math.radians(5.0), abs=INITIAL_ANGLE_ABS_TOL)
-    assert s.fin_applied_rad == math.radians(-0.5) and sim.trim_point is None
+    assert s.pitch_rad == math.radians(5.0) and s.flight_path_rad == math.radians(1.0)
+    assert (s.speed_mps, s.altitude_m, s.pitch_rate_radps) == (4590.0, 33_528.0, 0.0)
+    assert s.fin_applied_rad == s.fin_command_rad == math.radians(-0.5)
     raw = PlantSimulator(PlantConfig(), T_S, (4590.0, 0.0, 0.0, 0.06, 33_528.0))
     assert abs(raw.sample().pitch_accel_radps2) < TRIM_START_TOL      # moment-trim fin
     given = PlantSimulator(PlantConfig(), T_S, (4590.0, 0.0, 0.0, 0.06, 33_528.0),
@@ -402,18 +405,18 @@ def test_untrimmed_and_raw_initial_states():
     assert given.sample().fin_applied_rad == 0.0
 
 
-def test_initial_state_reuses_a_given_trim():
+def test_the_initial_state_is_data():
     cfg = PlantConfig(mass_scale=1.2)
-    s, tp = initial_plant_state(cfg, InitialCondition())
-    assert tp == trim(33_528.0, 4590.0, 0.0, mass_scale=1.2)
-    assert (s.k, s.pitch_rad, s.fin_actuator_rad, s.fin_held_rad) == (0, tp.pitch_rad,
-                                                                      tp.fin_rad, tp.fin_rad)
-    again, same = initial_plant_state(cfg, InitialCondition(), trim_point=tp)
-    assert again == s and same is tp
+    ic = equilibrium_start(cfg)
+    s = initial_plant_state(cfg, ic)
+    assert s == K.PlantState(0, *ic.state, ic.fin_rad, ic.fin_rad, ic.fin_rad, 0.0)
+    assert initial_plant_state(cfg, ic.state, initial_fin_rad=ic.fin_rad) == s
     with pytest.raises(ValueError, match='initial_fin_rad'):
-        initial_plant_state(cfg, InitialCondition(), initial_fin_rad=0.0)
+        initial_plant_state(cfg, ic, initial_fin_rad=0.0)
     with pytest.raises(ValueError, match='5 values|got 4'):
         initial_plant_state(cfg, (4590.0, 0.0, 0.0, 0.05))
+    with pytest.raises(TypeError, match='speed_mps'):
+        InitialState()                                 # no defaults: the run gives it
 
 
 def one_line_error(exc_type, func, *args, **kwargs) -> str:
@@ -429,15 +432,18 @@ def test_bad_inputs_give_one_line_errors_naming_the_value():
     sim = trimmed()
     assert 'nan' in one_line_error(ValueError, sim.step, math.nan)
     assert 'None' in one_line_error(ValueError, sim.step, None)
-    assert '200000' in one_line_error(ConfigError, InitialCondition, altitude_m=200_000.0)
+    assert '200000' in one_line_error(ConfigError, InitialState, speed_mps=4590.0,
+                                      flight_path_rad=0.0, pitch_rad=0.05,
+                                      altitude_m=200_000.0, fin_rad=0.0)
     assert '200000' in one_line_error(AtmosphereRangeError, PlantSimulator, PlantConfig(), T_S,
                                       (4590.0, 0.0, 0.0, 0.05, 200_000.0))
-    assert 'sample_time_s = 0' in one_line_error(ValueError, PlantSimulator, PlantConfig(), 0.0)
+    assert 'sample_time_s = 0' in one_line_error(ValueError, PlantSimulator, PlantConfig(), 0.0,
+                                                 START)
     assert 'actuator_time_constant_s' in one_line_error(
-        ValueError, PlantSimulator, PlantConfig(actuator_time_constant_s=0.001), T_S)
+        ValueError, PlantSimulator, PlantConfig(actuator_time_constant_s=0.001), T_S, START)
     assert 'fin limit' in one_line_error(
-        ValueError, PlantSimulator, PlantConfig(fin_limit_deg=0.5), T_S)   # trim fin -0.62 deg
-    assert 'PlantConfig' in one_line_error(TypeError, PlantSimulator, {}, T_S)
+        ValueError, PlantSimulator, PlantConfig(fin_limit_deg=0.5), T_S, START)  # fin -0.62°
+    assert 'PlantConfig' in one_line_error(TypeError, PlantSimulator, {}, T_S, START)
 
 
 def test_a_failed_step_keeps_the_state():
@@ -461,9 +467,9 @@ def test_leaving_the_atmosphere_is_a_one_line_error_and_keeps_the_state():
 
 def test_plant_core_is_the_simulator_with_the_node_timing():
     cfg = PlantNodeConfig(duration_s=0.05, plant=PlantConfig(disturbance_amplitude_nm=1.5e6),
-                          b0=B0Config(feature_times_s=(0.0, 1.0), a4_radps2=(2.8, 2.0)))
+                          initial=START)
     core = PlantCore(cfg)
-    sim = PlantSimulator(cfg.plant, T_S, cfg.initial, b0=compile_b0(cfg.b0))
+    sim = PlantSimulator(cfg.plant, T_S, cfg.initial)
     assert core.period_ns == 10_000_000 and core.final_step == 5
     fins = [0.0, 0.01, -0.02, 1.0, -1.0]
     for k, fin in enumerate(fins):

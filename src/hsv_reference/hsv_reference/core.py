@@ -4,7 +4,7 @@ from __future__ import annotations
 import dataclasses
 
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.config import param, validate
+from hsv_msgs_py.config import duration_param, param, sample_rate_param, validate
 from hsv_reference.profiles import ReferenceConfig, ReferenceSample, make_profile
 
 
@@ -12,9 +12,8 @@ from hsv_reference.profiles import ReferenceConfig, ReferenceSample, make_profil
 class ReferenceNodeConfig:
     """What the reference node needs (ROS parameters of node ``reference``)."""
 
-    sample_rate_hz: float = param(100.0, unit='Hz', doc='loop sample rate', lo=1.0, hi=1e4)
-    duration_s: float = param(150.0, unit='s', doc='run length: the last sample is at this time',
-                              lo=0.0, lo_open=True, hi=1e5)
+    sample_rate_hz: float = sample_rate_param()
+    duration_s: float = duration_param()
     reference: ReferenceConfig = param(ReferenceConfig(), doc='pitch reference profile')
     initial_pitch_rad: float = param(0.0, unit='rad', doc='phi_0: the trim pitch at t = 0 '
                                      '(derived from the scenario by the run tools)',

@@ -9,7 +9,8 @@ start-up, so no first sample can be lost to a half-matched connection, and ``/cl
 only every few samples.)
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
-    import hsv_msgs_py.quiet_start  # noqa: F401
+    from hsv_msgs_py import stop_signals
+    stop_signals.defer()
 
 import sys
 

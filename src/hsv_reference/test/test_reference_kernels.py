@@ -14,10 +14,10 @@ import math
 import numpy as np
 import pytest
 
-from hsv_msgs_py.kernel_testing import assert_compiled_equals_py_func
-from hsv_msgs_py.kernel_testing import kernels_of as _kernels
 from hsv_reference import kernels as K
 from hsv_reference.profiles import csv_profile, reentry_profile, waypoint_profile
+from hsv_testing.kernels import assert_compiled_equals_py_func
+from hsv_testing.kernels import kernels_of as _kernels
 
 # No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
 # .py_func, so the two agree bit for bit (hsv_msgs_py.kernels docstring); the brief's bound is

@@ -91,7 +91,7 @@ def run_scenario(plan: Plan, values: dict[str, Any]) -> Scenario:
 
 def loop_params(plan: Plan, values: dict[str, Any], controller: str) -> L.LoopParams:
     c = node_configs(run_scenario(plan, values), controller)
-    return L.compile_loop(c.plant, c.reference, c.eso, c.controller, c.trim_point)
+    return L.compile_loop(c.plant, c.reference, c.eso, c.controller)
 
 
 def run_values(plan: Plan, values_list: list[dict[str, Any]], threads: int | None = None

@@ -32,16 +32,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hsv_bag.inspect import one_line
 from hsv_bag.rosbag2 import BagError, resolve_bag
 from hsv_bag.runbag import SCENARIO_KEY, RunData, load_run
 from hsv_bringup.figures import DPI, FIGURES, Plotted, write_figures  # noqa: F401 (re-export)
 from hsv_bringup.metrics import COLUMNS, TIE_REL, Metrics, format_table
 from hsv_bringup.results import MissingTopics, label, metrics_of, run_info_of
 from hsv_msgs_py.config import flatten_mapping
+from hsv_msgs_py.status import EXIT_OK, ArgumentParser, command_error
 
-EXIT_OK = 0
-EXIT_ERROR = 2
 # Two spans are "the same" within this (stamps are exact integer ns, seconds are float).
 SPAN_TOL_S = 1e-9
 _NOT_COMPARED = ('name', 'description')       # scenario keys that only label a run
@@ -256,7 +254,6 @@ def compare_runs(bag_paths: Sequence[Path | str], out_dir: Path | str,
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hsv_msgs_py.status import ArgumentParser
     ap = ArgumentParser(
         prog='hsv-compare', description=__doc__.split('\n\n')[0],
         epilog='Exit codes: 0 ok, 2 a path is not a readable run bag (one line on stderr).')
@@ -274,8 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = compare_runs(args.bags, out)
     except (BagError, MissingTopics, ValueError, OSError) as exc:
-        print(f'hsv-compare: error: {one_line(exc)}', file=sys.stderr)
-        return EXIT_ERROR
+        return command_error('hsv-compare', exc)
     try:
         print(result['table'], flush=True)
     except BrokenPipeError:              # `compare.sh ... | head`

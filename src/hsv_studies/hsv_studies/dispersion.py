@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from hsv_msgs_py.config import ConfigError, check_value, field_spec, read_named_yaml, shipped_names
+from hsv_msgs_py.config import ConfigError, check_value, field_spec, read_named_yaml
 
 KINDS = ('uniform', 'normal', 'integer', 'choice', 'fixed')
 # Keys a campaign cannot draw: every run covers the same time on the same sample grid (the
@@ -119,10 +119,6 @@ def _spec_mapping(d: Distribution) -> dict[str, Any]:
     if d.kind == 'integer':
         args = {'lo': int(d.lo), 'hi': int(d.hi)}
     return {d.kind: args}
-
-
-def dispersion_names() -> list[str]:
-    return shipped_names('hsv_studies', 'dispersions')
 
 
 def _read(name_or_path: str) -> tuple[Any, str]:

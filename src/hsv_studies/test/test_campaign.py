@@ -7,7 +7,7 @@ import yaml
 
 from hsv_bringup.scenario import Scenario
 from hsv_msgs_py.config import ConfigError
-from hsv_studies import campaign, stats, table
+from hsv_studies import campaign, campaign_exec, campaign_plan, stats, table
 from hsv_studies.campaign_results import compare_row, rerun_offline
 from hsv_studies.chunks import Plan, run_chunk
 from hsv_studies.dispersion import dispersion_of, load_dispersion
@@ -96,7 +96,7 @@ def test_table_is_the_same_whatever_the_chunking_and_threads(small, tmp_path):
 
 
 def test_a_rerun_equals_its_row_exactly(small, tmp_path):
-    plan = campaign.load_plan(small)
+    plan = campaign_plan.load_plan(small)
     rows = {(r['run'], r['controller']): r for r in table.read_rows(small / 'runs.csv')}
     for k in (0, 7):
         values = plan.parsed.draw(plan.seed, k)
@@ -110,7 +110,7 @@ def test_a_rerun_equals_its_row_exactly(small, tmp_path):
 
 def test_interrupted_campaign_resumes_to_the_same_table(small, tmp_path, monkeypatch, capsys):
     out = tmp_path / 'r'
-    real = campaign.save_chunk
+    real = campaign_exec.save_chunk
     calls = []
 
     def interrupt_after_two(o, res):
@@ -118,20 +118,20 @@ def test_interrupted_campaign_resumes_to_the_same_table(small, tmp_path, monkeyp
         calls.append(1)
         if len(calls) == 2:
             raise KeyboardInterrupt
-    monkeypatch.setattr(campaign, 'save_chunk', interrupt_after_two)
+    monkeypatch.setattr(campaign_exec, 'save_chunk', interrupt_after_two)
     args = ['--runs', '12', '--set', SHORT[0], '--chunk-runs', '3', '--out', str(out)]
     capsys.readouterr()
     assert _main(*args) == 130
-    assert campaign.done_runs(out) == set(range(6))
+    assert campaign_plan.done_runs(out) == set(range(6))
     assert not (out / 'runs.csv').exists()
     # The command it prints continues the campaign as it stands: the plan is in campaign.yaml.
     said = capsys.readouterr().err.strip().splitlines()[-1]
     assert said == (f'hsv-campaign: interrupted: 6 of 12 runs kept in {out / "chunks"}; '
                     f'continue with: scripts/campaign.sh --resume --out {out} --no-figures')
-    monkeypatch.setattr(campaign, 'save_chunk', real)
+    monkeypatch.setattr(campaign_exec, 'save_chunk', real)
     assert _main(*args) == 2                       # not empty: never overwritten
     assert _main(*args[:-2], '--runs', '13', '--out', str(out), '--resume') == 2  # other plan
-    assert campaign.done_runs(out) == set(range(6))
+    assert campaign_plan.done_runs(out) == set(range(6))
     assert _main('--resume', '--out', str(out)) == 0
     assert (out / 'runs.csv').read_bytes() == (small / 'runs.csv').read_bytes()
     assert _main(*args, '--resume') == 0           # the same options, given again: accepted
@@ -148,7 +148,7 @@ def test_ctrl_c_inside_a_compiled_kernel_is_an_interrupt(tmp_path, monkeypatch, 
         except KeyboardInterrupt as exc:
             raise SystemError('CPUDispatcher(<function run_batch>) returned a result with an '
                               'exception set') from exc
-    monkeypatch.setattr(campaign, 'run_chunk', interrupted_in_numba)
+    monkeypatch.setattr(campaign_exec, 'run_chunk', interrupted_in_numba)
     out = tmp_path / 'c'
     capsys.readouterr()
     assert _main('--runs', '3', '--set', SHORT[0], '--out', str(out)) == 130
@@ -183,12 +183,12 @@ def test_resume_names_the_one_option_that_differs_from_the_plan(small, given, di
 
 
 def test_options_given_with_resume_that_equal_the_plan_are_accepted(small):
-    plan = campaign.load_plan(small)
+    plan = campaign_plan.load_plan(small)
     args = campaign.build_parser().parse_args(
         ['--resume', '--out', str(small), '--scenario', 'disturbed', '--set', SHORT[0],
          '--set', 'plant.mass_scale=1.2', '--controller', 'backstepping, adrc', '--runs', '12',
          '--dispersion', 'paper', '--seed', '1'])
-    campaign.check_resume(plan, args, small)                 # raises if any differs
+    campaign_plan.check_resume(plan, args, small)                 # raises if any differs
 
 
 class _Refusing:
@@ -206,7 +206,7 @@ class _Refusing:
 
 
 def test_an_unreachable_scheduler_is_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(campaign, 'SCHEDULER_TIMEOUT_S', 1.0)   # the test needs no 5 s wait
+    monkeypatch.setattr(campaign_exec, 'SCHEDULER_TIMEOUT_S', 1.0)   # the test needs no 5 s wait
     out = tmp_path / 'c'
     with _Refusing() as address:
         for _ in range(2):                          # and the same command again: the same error
@@ -228,9 +228,9 @@ def test_a_campaign_directory_that_cannot_be_written_is_removed(tmp_path, capsys
     import errno
 
     def full(plan, out):
-        (out / campaign.PLAN_FILE).write_text('parti')
+        (out / campaign_plan.PLAN_FILE).write_text('parti')
         raise OSError(errno.ENOSPC, 'No space left on device')
-    monkeypatch.setattr(campaign, 'save_plan', full)
+    monkeypatch.setattr(campaign_plan, 'save_plan', full)
     out = tmp_path / 'new' / 'c'
     capsys.readouterr()
     assert _main('--runs', '3', '--set', SHORT[0], '--out', str(out)) == 2
@@ -240,7 +240,7 @@ def test_a_campaign_directory_that_cannot_be_written_is_removed(tmp_path, capsys
 
 
 def test_a_chunk_pickles_and_reports_an_invalid_draw():
-    plan = campaign.make_plan('disturbed', SHORT, ['adrc'], 3, 'paper', 5)
+    plan = campaign_plan.make_plan('disturbed', SHORT, ['adrc'], 3, 'paper', 5)
     d = plan.to_mapping()
     d['dispersion']['parameters']['initial.speed_mps'] = {'fixed': 100.0}   # no trim there
     bad = Plan.from_mapping(d)
@@ -314,7 +314,7 @@ def test_worst_case_search_beats_the_campaign_and_its_rerun_agrees(tmp_path):
     w = s['worst_case']['adrc']
     assert w['peak_err_deg'] >= w['campaign_peak_err_deg'] > 0
     assert w['evaluations'] == 3 * 8 * 3          # (generations + 1) x popsize x keys
-    plan = campaign.load_plan(out)
+    plan = campaign_plan.load_plan(out)
     for d in plan.parsed.parameters:            # inside the box
         assert d.bounds[0] <= w['values'][d.key] <= d.bounds[1]
     rerun = yaml.safe_load((out / 'worst-case' / 'adrc' / 'metrics.json').read_text())

@@ -10,21 +10,21 @@ import sys
 import pytest
 
 from hsv_bag.runbag import RunBagWriter, load_run
-from hsv_bag.testing import broken_copy
 from hsv_bringup.metrics import COLUMNS, TIE_REL
 from hsv_bringup.offline import simulate
 from hsv_bringup.results import label, metrics_of
 from hsv_bringup.scenario import load_scenario
 from hsv_msgs_py import topics as T
+from hsv_msgs_py.status import EXIT_CONFIG
 from hsv_studies.compare import (
     DPI,
-    EXIT_ERROR,
     FIGURES,
     compare_runs,
     crop,
     load_runs,
     main,
 )
+from hsv_testing.bags import broken_copy
 
 SHORT_S = 2.0     # 201 samples
 LONG_S = 3.0      # a longer run of another scenario: compared over the first 2 s
@@ -196,7 +196,7 @@ def _broken(kind, bags, tmp_path):
                                   'no_metadata', 'garbage', 'corrupt', 'unclosed'])
 def test_broken_bag_is_one_line_error_exit_2(kind, bags, tmp_path, capsys):
     path, needle = _broken(kind, bags, tmp_path)
-    assert main([str(bags['adrc']), str(path), '--out', str(tmp_path / 'out')]) == EXIT_ERROR
+    assert main([str(bags['adrc']), str(path), '--out', str(tmp_path / 'out')]) == EXIT_CONFIG
     cap = capsys.readouterr()
     err = cap.err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith('hsv-compare: error: ') and needle in err[0], err
@@ -207,5 +207,5 @@ def test_broken_bag_in_a_process_has_no_traceback(bags, tmp_path):
     path, _ = _broken('truncated', bags, tmp_path)
     proc = subprocess.run([sys.executable, '-m', 'hsv_studies.compare', str(path), '--out',
                            str(tmp_path / 'out')], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == EXIT_ERROR
+    assert proc.returncode == EXIT_CONFIG
     assert 'Traceback' not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

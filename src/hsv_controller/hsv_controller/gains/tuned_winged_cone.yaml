@@ -1,12 +1,12 @@
 # ADRC gains (standard form, delta = (kp e + kd e_dot - f_hat)/b0) re-tuned on the winged-cone model
 # at the feature points of the paper's Table 1 (section 4), as the paper did for its own vehicle.
 # Made by: hsv-tune-adrc --out src/hsv_controller/hsv_controller/gains/tuned_winged_cone.yaml --seed 1 --maxiter 100 --popsize 15   (2026-12-15 10:00 UTC, 0.8 s)
-# Model: nominal linearised eqs. (4)-(6) per point, a1..a7 (meta.points) from hsv_plant.schedule.DesignSchedule of the default
+# Model: nominal linearised eqs. (4)-(6) per point, a1..a7 (meta.points) from hsv_design.schedule.DesignSchedule of the default
 # scenario (InitialCondition(), reentry reference T_r = 10 s, DesignConfig()), exact ZOH at 100 Hz;
 # loop: hsv_eso zoh_current ESO (wo = 5 rad/s, b0 = a4, x_hat(0) = 0, fed the applied fin), measured feedback, fin +-30 deg.
 # Cost: plain 1 deg pitch step, 5 s: J = ITAE [s^2, error / step] + 10 s^2 * max(0, overshoot - 5 %) + 1 s * saturated time [s].
 # Optimiser: scipy differential_evolution per point, rng=1, maxiter=100, popsize=15, tol=0, polish=False, updating='deferred', vectorized=True, workers=1;
-# bounds kp [1, 400] 1/s^2, kd [1, 150] 1/s (justification: hsv_controller.tuning docstring).
+# bounds kp [1, 400] 1/s^2, kd [1, 150] 1/s (justification: hsv_design.tuning docstring).
 # Per-point cost, tuned vs Table 1 (same loop and cost): 0 s 0.02375/1.779, 35 s 0.0242/0.04936, 45 s 0.02822/0.6449, 55 s 0.03357/0.5693, 75 s 0.04546/0.07286, 100 s 0.03428/0.06005, 150 s 0.02037/1.386
 times_s: [0.0, 35.0, 45.0, 55.0, 75.0, 100.0, 150.0]  # s
 kp: [84.49743399504709, 77.4572439179132, 67.03686438931376, 56.388881509542074, 43.8644370978011, 57.20739690869536, 100.21656655631244]

@@ -1,0 +1,132 @@
+"""Where a campaign's chunks run (ROS-free): in this process over all cores
+(:func:`run_embedded`, numba.prange) or as tasks on a Dask distributed cluster
+(:func:`connect`, :func:`run_dask`); a chunk's results depend only on its runs, so the table
+is the same bit for bit whatever the executor. :func:`execute` runs what a campaign is missing
+and keeps each chunk on disk as it arrives (:func:`hsv_studies.campaign_plan.save_chunk`).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+from hsv_studies.campaign_plan import CampaignError, save_chunk
+from hsv_studies.chunks import Plan, run_chunk
+
+# Connecting to the Dask scheduler (its handshake included): long enough for a scheduler started
+# just before the campaign (about 2 s of start-up here) or across a cluster's network, short
+# enough that a wrong address is said soon (Dask's client default is 30 s).
+SCHEDULER_TIMEOUT_S = 5.0
+
+
+def split(runs: list[int], size: int) -> list[list[int]]:
+    return [runs[i:i + size] for i in range(0, len(runs), size)]
+
+
+class Progress:
+    """One status line on stderr: runs done, runs/s, ETA (redrawn in a terminal)."""
+
+    def __init__(self, total: int, already: int, loops_per_run: int, quiet: bool) -> None:
+        self.total, self.done, self.start_done = total, already, already
+        self.loops_per_run, self.quiet = loops_per_run, quiet
+        self.t0 = time.perf_counter()
+        self.tty = sys.stderr.isatty()
+        self.last_print = 0.0
+
+    def update(self, n: int) -> None:
+        self.done += n
+        now = time.perf_counter()
+        if self.quiet or (not self.tty and now - self.last_print < 2.0
+                          and self.done < self.total):
+            return
+        self.last_print = now
+        rate = (self.done - self.start_done) / max(now - self.t0, 1e-9)
+        eta = (self.total - self.done) / rate if rate > 0 else float('inf')
+        bar = '#' * int(30 * self.done / self.total)
+        start = '\r' if self.tty else ''
+        print(f'{start}campaign: [{bar:<30}] {self.done}/{self.total} runs '
+              f'{rate:7.1f} runs/s ({rate * self.loops_per_run:.0f} loops/s)  ETA {eta:5.1f} s',
+              end='' if self.tty else '\n', file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.tty and not self.quiet:
+            print(file=sys.stderr)
+
+
+def run_embedded(plan: Plan, chunks: Iterable[list[int]], on_result: Callable[[dict], None],
+                 threads: int | None = None) -> None:
+    """Every chunk in this process, one after the other. Ctrl-C is KeyboardInterrupt, also when
+    it lands while a compiled kernel calls back into Python (numba then raises SystemError
+    "returned a result with an exception set", caused by the KeyboardInterrupt)."""
+    key = plan.key()
+    for runs in chunks:
+        try:
+            res = run_chunk(key, runs, threads)
+        except SystemError as exc:
+            if caused_by_interrupt(exc):
+                raise KeyboardInterrupt from None
+            raise
+        on_result(res)
+
+
+def caused_by_interrupt(exc: BaseException | None) -> bool:
+    while exc is not None:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def connect(scheduler: str) -> Any:
+    """A Dask client of the scheduler at ``scheduler`` (a context manager); CampaignError (one
+    line, what to check) when none answers within SCHEDULER_TIMEOUT_S."""
+    from distributed import Client
+    try:
+        return Client(scheduler, timeout=f'{SCHEDULER_TIMEOUT_S:g}s')
+    except (OSError, ValueError) as exc:          # refused, timed out, no such host
+        reason = ' '.join(str(exc).split()) or type(exc).__name__
+        raise CampaignError(
+            f'--scheduler {scheduler}: no Dask scheduler answered within '
+            f'{SCHEDULER_TIMEOUT_S:g} s ({reason}): check the address and that a scheduler is '
+            'running there (dask scheduler --host HOST --port PORT, docs/campaigns.md)') from None
+
+
+def run_dask(plan: Plan, chunks: list[list[int]], on_result: Callable[[dict], None],
+             client: Any, threads: int | None = 1) -> None:
+    """Every chunk as a task on the cluster of ``client`` (:func:`connect`); results saved as
+    they complete. A worker lost mid-task is rescheduled by Dask (the task is pure: same
+    result anywhere)."""
+    from distributed import as_completed
+
+    key = plan.key()
+    futures = [client.submit(run_chunk, key, runs, threads, pure=False) for runs in chunks]
+    try:
+        for fut in as_completed(futures):
+            on_result(fut.result())
+    finally:
+        client.cancel(futures)
+
+
+def execute(plan: Plan, out: Path, done: set[int], args: argparse.Namespace,
+            client: Any = None) -> float:
+    """Run what is missing, on the Dask cluster of ``client`` or in this process; returns the
+    wall time. KeyboardInterrupt propagates (the chunks finished so far are on disk)."""
+    todo = [k for k in range(plan.runs) if k not in done]
+    chunks = split(todo, args.chunk_runs)
+    progress = Progress(plan.runs, len(done), len(plan.controllers), args.quiet)
+    t0 = time.perf_counter()
+
+    def on_result(res: dict[str, Any]) -> None:
+        save_chunk(out, res)
+        progress.update(len(res['runs']))
+    try:
+        if client is not None:
+            run_dask(plan, chunks, on_result, client, args.threads or 1)
+        else:
+            run_embedded(plan, chunks, on_result, args.threads)
+    finally:
+        progress.close()
+    return time.perf_counter() - t0
