@@ -35,7 +35,7 @@ from numpy._core._multiarray_umath import __cpu_dispatch__  # what numpy may cho
 from hsv_bringup.offline import run_trace
 from hsv_bringup.scenario import load_scenario
 from hsv_plant.atmosphere import atmosphere_table, table_change
-from hsv_plant.kernels import load_atmosphere_table
+from hsv_plant.atmosphere_kernels import load_atmosphere_table
 
 CONTROLLERS = ('backstepping', 'adrc')
 SETTINGS = ['duration_s=2.0', 'plant.pitch_noise_std_deg=0.01', 'plant.rate_noise_std_degps=0.02']

@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from hsv_msgs_py.kernels import njit
+from hsv_plant import atmosphere_kernels as AK
 from hsv_plant import kernels as PK
 from hsv_reference.kernels import reference_sample
 
@@ -46,9 +47,9 @@ def trim_newton(p, altitude_m, speed_mps, flight_path_rad, alpha0_rad, fin0_rad,
     h = altitude_m
     speed = speed_mps
     theta = flight_path_rad
-    if not PK.altitude_in_table(h):
+    if not AK.altitude_in_table(h):
         return alpha, fin, math.nan, math.nan, math.nan, 0, PK.STATUS_ALTITUDE_RANGE
-    q_s = p.half_area_m2 * PK.density_kgpm3(h) * speed * speed
+    q_s = p.half_area_m2 * AK.density_kgpm3(h) * speed * speed
     it = 0
     while it < max_iterations:
         it += 1

@@ -27,8 +27,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hsv_plant import kernels as K
-from hsv_plant.kernels import AtmosphereTable
+from hsv_plant import atmosphere_kernels as K
+from hsv_plant.atmosphere_kernels import AtmosphereTable
 
 __all__ = ['AtmosphereRangeError', 'atmosphere_table', 'build_table', 'density_kgpm3',
            'speed_of_sound_mps', 'density_and_speed_of_sound', 'ALTITUDE_RANGE_M', 'TABLE_PATH',
@@ -199,7 +199,7 @@ if __name__ == '__main__':
     if sys.argv[1:] == ['--write']:
         import hashlib
         path = save_table(build_table())
-        print(f'wrote {path}; set hsv_plant.kernels.ATMOSPHERE_TABLE_SHA256 = '
+        print(f'wrote {path}; set hsv_plant.atmosphere_kernels.ATMOSPHERE_TABLE_SHA256 = '
               f'{hashlib.sha256(path.read_bytes()).hexdigest()!r}')
     else:
         print('usage: python -m hsv_plant.atmosphere --write   (rebuild the shipped table)')

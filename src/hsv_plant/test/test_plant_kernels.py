@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from hsv_plant import atmosphere_kernels as AK
 from hsv_plant import kernels as K
 from hsv_plant.dynamics import PlantConfig, compile_plant
 from hsv_plant.kernels import PlantState
@@ -79,7 +80,7 @@ def _advance(p, s, fin, n):
 
 S_LAG = _advance(P_LAG, S0, FIN0 + math.radians(2.0), 3)          # actuator mid-response
 S_RAMP = _advance(P_RATE, S0, FIN0 + math.radians(3.0), 4)         # ramping, rate at the limit
-H_TOP = K.ATM_H_HI_M
+H_TOP = AK.ATM_H_HI_M
 NAN, INF = math.nan, math.inf
 
 
@@ -121,9 +122,9 @@ def _():
             for a, w in ((0.03, 0.0), (0.08, 0.02), (-0.02, -0.01), (0.5, 1.0))]
 
 
-ALTITUDES = ([K.ATM_H_LO_M, H_TOP, 0.0, 33_528.0, 40_000.0, 1e-9]
-             + [float(h) for h in K._ATM_STARTS] + [float(h) + 1e-7 for h in K._ATM_STARTS[1:]]
-             + list(np.random.default_rng(3).uniform(K.ATM_H_LO_M, H_TOP, 200)))
+ALTITUDES = ([AK.ATM_H_LO_M, H_TOP, 0.0, 33_528.0, 40_000.0, 1e-9]
+             + [float(h) for h in AK._ATM_STARTS] + [float(h) + 1e-7 for h in AK._ATM_STARTS[1:]]
+             + list(np.random.default_rng(3).uniform(AK.ATM_H_LO_M, H_TOP, 200)))
 
 
 @cases('_atmosphere_cell')
@@ -134,7 +135,7 @@ def _():
 @cases('altitude_in_table')
 def _():
     return [(f'h {h!r}', (h,), None)
-            for h in (K.ATM_H_LO_M, H_TOP, 33_528.0, H_TOP + 1e-9, K.ATM_H_LO_M - 1.0, 2e5,
+            for h in (AK.ATM_H_LO_M, H_TOP, 33_528.0, H_TOP + 1e-9, AK.ATM_H_LO_M - 1.0, 2e5,
                       NAN, INF, -INF)]
 
 
@@ -326,14 +327,18 @@ def _():
     return [(label, (*args, FIT_BOX), expect(mask)) for label, args, mask in cases_]
 
 
+# The modules under test: the plant's kernels and the atmosphere lookup they call.
+MODULES = {name: module for module in (K, AK) for name in _kernels(module)}
+
+
 def test_every_kernel_has_cases():
-    assert _kernels(K) == set(CASES)
+    assert set(MODULES) == set(CASES)
 
 
 @pytest.mark.parametrize('name', sorted(CASES))
 def test_compiled_kernel_equals_py_func(name):
     inputs = CASES[name]()
-    worst = assert_compiled_equals_py_func(K, name, inputs, KERNEL_TOL)
+    worst = assert_compiled_equals_py_func(MODULES[name], name, inputs, KERNEL_TOL)
     print(f'\n{name}: largest compiled vs py_func difference {worst!r} ({len(inputs)} inputs)')
 
 

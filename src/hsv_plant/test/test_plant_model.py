@@ -21,6 +21,7 @@ import pytest
 from ambiance import Atmosphere
 
 from hsv_msgs_py.config import ConfigError, from_mapping
+from hsv_plant import atmosphere_kernels as AK
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import (
     ALTITUDE_RANGE_M,
@@ -148,8 +149,8 @@ def test_rebuilt_table_is_the_shipped_one():
     print(f'\nrebuilt table vs shipped: grid {change.grid_field or "identical"}, largest change '
           f'in a cell: ln rho {change.ln_rho:.1e}, a {change.sound_rel:.1e} (relative)')
     assert change.within_rounding(), change
-    assert (K.ATM_H_LO_M, K.ATM_H_HI_M) == (shipped.h_lo_m, shipped.h_hi_m) == ALTITUDE_RANGE_M
-    assert np.array_equal(K._ATM_COEF, shipped.coef)          # what the kernels froze: a copy
+    assert (AK.ATM_H_LO_M, AK.ATM_H_HI_M) == (shipped.h_lo_m, shipped.h_hi_m) == ALTITUDE_RANGE_M
+    assert np.array_equal(AK._ATM_COEF, shipped.coef)          # what the kernels froze: a copy
 
 
 def _with(table, **fields):
@@ -185,12 +186,12 @@ def test_table_comparison_sees_a_changed_grid_or_cell():
 
 def test_a_modified_table_file_is_refused(tmp_path):
     copy = tmp_path / 'us76_table.npz'
-    shutil.copyfile(K.ATMOSPHERE_TABLE_FILE, copy)
-    assert K.load_atmosphere_table(copy).coef.shape == atmosphere_table().coef.shape
+    shutil.copyfile(AK.ATMOSPHERE_TABLE_FILE, copy)
+    assert AK.load_atmosphere_table(copy).coef.shape == atmosphere_table().coef.shape
     with open(copy, 'ab') as handle:
         handle.write(b'\0')
     with pytest.raises(RuntimeError, match='SHA-256') as info:
-        K.load_atmosphere_table(copy)
+        AK.load_atmosphere_table(copy)
     assert '\n' not in str(info.value)
 
 

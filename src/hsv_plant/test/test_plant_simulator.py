@@ -21,6 +21,7 @@ from scipy.optimize import root
 
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import ConfigError
+from hsv_plant import atmosphere_kernels as AK
 from hsv_plant import kernels as K
 from hsv_plant.atmosphere import AtmosphereRangeError
 from hsv_plant.core import PlantCore, PlantNodeConfig
@@ -455,7 +456,7 @@ def test_a_failed_step_keeps_the_state():
 
 
 def test_leaving_the_atmosphere_is_a_one_line_error_and_keeps_the_state():
-    top = K.ATM_H_HI_M
+    top = AK.ATM_H_HI_M
     sim = PlantSimulator(PlantConfig(), T_S, (4590.0, 0.5, 0.0, 0.55, top - 5.0))
     before = sim.state
     text = one_line_error(ValueError, sim.step, 0.0)
