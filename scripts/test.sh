@@ -5,4 +5,5 @@
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"     # loopback-only DDS; tests pick their domains
 cd "$HSV_REPO"
 "$HSV_REPO/.venv/bin/ruff" check src test scripts
+"$HSV_REPO/scripts/node_deps.sh"     # the live view's third-party client (node, npm)
 exec "$HSV_VENV_PYTHON" -m pytest "$@"

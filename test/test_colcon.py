@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -24,6 +25,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+
+from hsv_bringup import rosenv
 
 pytestmark = pytest.mark.slow
 
@@ -139,6 +142,93 @@ def test_hsv_run_from_the_install_tree(workspace):
         assert topic in topics.split(), (topic, topics)
     # the kernels the run compiled are cached beside the installed modules
     assert list((ws / 'install').rglob('*.nbi')), 'no numba cache in the install tree'
+
+
+# What the caller's shell may hold that the sourced workspace alone must set (or remove).
+ROS_VARIABLES = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION', 'RCUTILS_COLORIZED_OUTPUT',
+                 'PYTHONUNBUFFERED', 'FASTRTPS_DEFAULT_PROFILES_FILE',
+                 'FASTDDS_DEFAULT_PROFILES_FILE', 'ROS_DOMAIN_ID', 'HSV_FASTDDS_PROFILE',
+                 'HSV_DDS_INTERFACE')
+
+
+def _bare(env: dict[str, str]) -> dict[str, str]:
+    """``env`` with no ROS variable of the caller's: only ``source install/setup.bash`` sets
+    them (no scripts/ros_env.sh, nothing of the repository)."""
+    return {k: v for k, v in env.items() if k not in ROS_VARIABLES}
+
+
+def test_setup_bash_sets_the_loopback_environment(workspace):
+    """The hsv_bringup colcon hook: `source install/setup.bash` sets exactly rosenv's variables,
+    with the profile installed in share/hsv_bringup/, removes the ones rosenv removes, and
+    leaves the domain alone."""
+    ws, env = workspace
+    env = {**_bare(env), 'ROS_STATIC_PEERS': '192.0.2.1', 'ROS_LOCALHOST_ONLY': '1',
+           'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4', 'ROS_DISCOVERY_SERVER': '192.0.2.1:11811'}
+    out = _run(_in_workspace('env'), ws, env, timeout=60).stdout
+    got = dict(line.split('=', 1) for line in out.splitlines() if '=' in line)
+    profile = str(ws / 'install/hsv_bringup/share/hsv_bringup/config/fastdds_localhost.xml')
+    assert Path(profile).is_file()
+    variables, removed = rosenv.ros_variables({})
+    expected = {k: (profile if k in rosenv.PROFILE_VARIABLES else v) for k, v in variables.items()}
+    assert {k: got.get(k) for k in expected} == expected
+    assert [name for name in removed if name in got] == []
+    assert 'ROS_DOMAIN_ID' not in got
+
+
+def test_hsv_run_in_a_namespace_under_the_sourced_environment_alone(workspace):
+    """--namespace and --ros-args from install/, with only the sourced workspace's
+    environment: every node in /ns1, the bag's topics under it (/clock global), the debug log
+    level reached the nodes."""
+    ws, env = workspace
+    proc = _run(_in_workspace('install/hsv_bringup/lib/hsv_bringup/hsv-run --duration 1 '
+                              '--namespace ns1 --out nsrun --ros-args --log-level debug'),
+                ws, _bare(env), timeout=300)
+    assert RESULTS_HEADER in proc.stdout, proc.stdout[-3000:]
+    check = ('from hsv_bag.rosbag2 import open_bag\n'
+             'bag = open_bag("nsrun/bag")\n'
+             'print(" ".join(sorted(topic for topic, _type in bag.topics.values())))\n')
+    topics = _run(_in_workspace(f"python - <<'EOF'\n{check}EOF"), ws, env,
+                  timeout=120).stdout.split()
+    assert '/clock' in topics, topics
+    for name in ('measured', 'fin_cmd', 'reference', 'eso/estimate'):
+        assert f'/ns1/hsv/{name}' in topics, topics
+    assert not [t for t in topics if t.startswith('/hsv/')], topics
+    assert '/ns1/plant:' in (ws / 'nsrun/params.yaml').read_text()
+    assert '[DEBUG]' in (ws / 'nsrun/logs/plant.log').read_text()
+
+
+def test_hsv_run_rejects_a_bad_namespace_in_one_line(workspace):
+    ws, env = workspace
+    proc = subprocess.run(_in_workspace('install/hsv_bringup/lib/hsv_bringup/hsv-run '
+                                        "--duration 1 --namespace '/a//b' --out badns"),
+                          cwd=ws, env=env, capture_output=True, text=True, timeout=120,
+                          check=False)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count('\n') == 1 and "--namespace '/a//b'" in proc.stderr, proc.stderr
+    assert not (ws / 'badns').exists()
+
+
+def test_controller_none_says_the_installed_way(workspace):
+    """From install/, the line that tells the user how to start their controller names the
+    workspace's setup.bash, not the checkout's scripts/ros_env.sh (then Ctrl-C: exit 130)."""
+    ws, env = workspace
+    proc = subprocess.Popen(_in_workspace('exec install/hsv_bringup/lib/hsv_bringup/hsv-run '
+                                          '--controller none --duration 1 --out nonerun'),
+                            cwd=ws, env=_bare(env), stderr=subprocess.PIPE, text=True)
+    try:
+        line = ''
+        for line in proc.stderr:
+            if 'waiting for your controller' in line:
+                break
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert f'{ws}/install/setup.bash sourced (it sets the loopback DDS environment)' in line, line
+    assert 'ros_env.sh' not in line, line
+    assert proc.returncode == 130
 
 
 def test_colcon_test_runs_every_packages_tests(workspace):

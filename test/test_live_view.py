@@ -8,7 +8,9 @@ never raises into the recorder (one warning); a port in use is a one-line error 
 host:port; the server listens on 127.0.0.1 unless told otherwise (read from /proc/net/tcp*, no
 packet leaves loopback); the shipped Foxglove layout names existing topics and the right
 fields; end to end, a run with ``--live-view --live-view-port 0`` prints its URL, serves its
-loop while it runs, the messages received are the bag's, and the run still completes (exit 0).
+loop while it runs, the messages received are the bag's, and the run still completes (exit 0);
+the run also serves the nodes' logs (``/rosout``, the start-up lines kept for a late subscriber)
+and its ``/diagnostics`` status. test_live_view_js.py checks the same with a third-party client.
 """
 from __future__ import annotations
 
@@ -225,6 +227,29 @@ def test_publish_never_raises_and_warns_once(live):
     assert live.failures == 3 and len(live.logger.warnings) == 2
 
 
+def test_a_late_subscriber_gets_the_kept_messages_first_and_only_once():
+    view = LiveView(port=0, topics=[('/rosout', 'rcl_interfaces/msg/Log')], backlog={'/rosout': 3})
+    try:
+        for i in range(3):                    # before anyone subscribed: kept (the last 3)
+            view.publish('/rosout', i, b'\x00\x01\x00\x00' + bytes([i]))
+        with client(view.url) as ws, client(view.url) as other:
+            _info, channels = handshake(ws)
+            handshake(other)
+            subs = subscribe(ws, channels, ['/rosout'])
+            wait_until(lambda: view.subscribed('/rosout'), 'the subscription')
+            # Live, and kept (pushing out 0): it is not sent twice.
+            view.publish('/rosout', 3, b'\x00\x01\x00\x00\x03')
+            wait_until(lambda: view._to_serve, 'the subscription noted')
+            view.poll()
+            view.poll()                              # nothing left to send
+            got, _times, _closed = receive(ws, lambda m: len(m) >= 3)
+            late, _t, _c = receive(other, lambda m: False, 0.3)  # not subscribed: nothing
+        assert [(s, t, p[-1]) for s, t, p in got] == [(1, 3, 3), (1, 1, 1), (1, 2, 2)]
+        assert set(subs) == {1} and late == []
+    finally:
+        view.close()
+
+
 def test_closing_the_view_closes_the_connection(live):
     with client(live.url) as ws:
         handshake(ws)
@@ -338,10 +363,14 @@ def test_run_serves_its_loop_live_and_still_completes(ros_launch, tmp_path):
     assert listening_addresses(port) == {'127.0.0.1'}
     with client(url) as ws:
         _info, channels = handshake(ws)
-        assert set(channels) == {T.fully_qualified(t.name) for t in T.RECORDED}
+        assert set(channels) == {T.fully_qualified(t.name) for t in T.RECORDED} | \
+            {'/rosout', '/diagnostics'}
+        assert channels['/rosout']['schemaName'] == 'rcl_interfaces/msg/Log'
+        assert channels['/diagnostics']['schemaName'] == T.DIAGNOSTICS.type_name
         for c in channels.values():
             assert c['schema'] == message_definition(c['schemaName'])[0]
-        subs = subscribe(ws, channels, ['/hsv/measured', '/hsv/fin_cmd'])
+        subs = subscribe(ws, channels, ['/hsv/measured', '/hsv/fin_cmd', '/rosout',
+                                        '/diagnostics'])
         got, times, closed = receive(ws, lambda m: False, RUN_TIMEOUT_S)   # until it closes
     assert closed, 'the live view did not close at the end of the run'
     deadline = time.monotonic() + RUN_TIMEOUT_S
@@ -354,6 +383,16 @@ def test_run_serves_its_loop_live_and_still_completes(ros_launch, tmp_path):
     for sub, stamp, payload in got:
         received[subs[sub]].append((stamp, payload))
     bag = list(open_bag(run_dir / 'bag').iter_raw())
+    from rclpy.serialization import deserialize_message
+    logs = [deserialize_message(raw, T.message_class('rcl_interfaces/msg/Log'))
+            for _t, raw in received.pop('/rosout')]
+    # The nodes' start-up lines, kept by the recorder and sent on subscribing.
+    assert {(log.name, log.msg) for log in logs} >= {(n, 'started') for n in
+                                                    ('plant', 'reference', 'eso', 'recorder')}
+    statuses = [deserialize_message(raw, T.message_class(T.DIAGNOSTICS.type_name)).status[0]
+                for _t, raw in received.pop('/diagnostics')]
+    assert statuses and statuses[0].name == 'recorder: loop'
+    assert {kv.key for kv in statuses[0].values} >= {'real-time factor', 'watchdog', 'fit box'}
     for topic, msgs in received.items():
         in_bag = [(t, raw) for name, t, raw in bag if name == topic]
         assert msgs, f'nothing received on {topic}'

@@ -78,6 +78,10 @@ def test_graph_run_equals_offline_run(ros_launch, tmp_path, controller):
     fields = set(run.internals)
     assert ('gamma_hat' in fields) == (controller == 'backstepping')
     assert ('kp_ps2' in fields) == (controller == 'adrc')
+    # The run record names its topics as the bag does (fully qualified).
+    recorded = __import__('yaml').safe_load(run.custom_data['hsv.run'])['recorded_topics']
+    assert recorded == [T.fully_qualified(t.name) for t in T.RECORDED]
+    assert sorted(recorded) == sorted(t for t, _ty in open_bag(bag).topics.values())
     simulate(scenario, controller, tmp_path / 'offline')
     assert_bags_equal(bag, tmp_path / 'offline')
 

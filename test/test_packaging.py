@@ -33,8 +33,8 @@ VERSION = '0.2.0'
 # backports.zstd, foxglove-sdk, dask, mcap) use rosdistro's pip-key naming "python3-NAME-pip"
 # (rosdep/python.yaml), NAME being the PyPI name (see the comment in each package.xml).
 ROS_PACKAGES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'std_srvs',
-                'sensor_msgs', 'trajectory_msgs', 'rosgraph_msgs', 'ament_index_python',
-                'launch', 'launch_ros')
+                'diagnostic_msgs', 'sensor_msgs', 'trajectory_msgs', 'rosgraph_msgs',
+                'ament_index_python', 'launch', 'launch_ros')
 KEYS: dict[str, str | None] = {
     **{name: name for name in ROS_PACKAGES},
     **{name: name for name in PACKAGES},

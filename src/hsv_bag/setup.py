@@ -22,7 +22,7 @@ setup(
     ),
     license='Apache-2.0',
     entry_points={'console_scripts': [
-        'hsv-inspect = hsv_bag.inspect:main',
-        'hsv-bag-recover = hsv_bag.recover:main',
+        'hsv-inspect = hsv_bag.inspect:cli',
+        'hsv-bag-recover = hsv_bag.recover:cli',
     ]},
 )

@@ -12,6 +12,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/foxglove', ['hsv_bringup/foxglove/hsv_layout.json']),
         ('share/' + package_name + '/config', ['hsv_bringup/config/fastdds_localhost.xml']),
+        # the colcon environment hook (registered in colcon.pkg): the loopback DDS environment
+        ('share/' + package_name + '/hook', ['hook/ros_env.sh']),
     ],
     install_requires=[
         'setuptools', 'numpy', 'numba', 'pyyaml', 'matplotlib', 'hsv_msgs_py', 'hsv_plant',
@@ -31,6 +33,6 @@ setup(
         'recorder_node = hsv_bringup.recorder:main',
         'hsv-simulate = hsv_bringup.offline:cli',
         'hsv-run = hsv_bringup.run:cli',
-        'hsv-replay = hsv_bringup.replay:main',
+        'hsv-replay = hsv_bringup.replay:cli',
     ]},
 )

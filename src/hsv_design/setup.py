@@ -26,7 +26,7 @@ setup(
     ),
     license='Apache-2.0',
     entry_points={'console_scripts': [
-        'hsv-trim = hsv_design.cli:main',
-        'hsv-tune-adrc = hsv_design.tuning:main',
+        'hsv-trim = hsv_design.cli:cli',
+        'hsv-tune-adrc = hsv_design.tuning:cli',
     ]},
 )

@@ -25,8 +25,8 @@ setup(
     ),
     license='Apache-2.0',
     entry_points={'console_scripts': [
-        'hsv-compare = hsv_studies.compare:main',
-        'hsv-reproduce = hsv_studies.reproduce:main',
+        'hsv-compare = hsv_studies.compare:cli',
+        'hsv-reproduce = hsv_studies.reproduce:cli',
         'hsv-campaign = hsv_studies.campaign:cli',
     ]},
 )

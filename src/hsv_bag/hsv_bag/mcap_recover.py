@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import struct
+from collections.abc import Sequence
 from pathlib import Path
 
 from hsv_bag.mcap_format import (
@@ -128,13 +129,18 @@ def chunk_index(records: bytes) -> dict[int, list[tuple[int, int]]]:
     return out
 
 
-def rewrite(found: ScanResult, out_path: Path | str, compression: str = 'zstd') -> McapWriter:
-    """A closed file at ``out_path`` with everything :func:`scan` found."""
+def rewrite(found: ScanResult, out_path: Path | str, compression: str = 'zstd',
+            drop_metadata: Sequence[str] = (), close: bool = True) -> McapWriter:
+    """A file at ``out_path`` with everything :func:`scan` found but the metadata records
+    named in ``drop_metadata``; closed unless ``close`` is false (the caller then closes it,
+    e.g. with a rebuilt metadata record)."""
     seen_s: dict[int, Schema] = {s.id: s for s in found.schemas}
     seen_c: dict[int, Channel] = {c.id: c for c in found.channels}
-    w = McapWriter(out_path, list(seen_s.values()), list(seen_c.values()), found.metadata,
+    w = McapWriter(out_path, list(seen_s.values()), list(seen_c.values()),
+                   [m for m in found.metadata if m[0] not in drop_metadata],
                    compression, found.profile or 'ros2')
     for records, start, end in found.chunks:
         w.add_chunk(records, chunk_index(records), start, end)
-    w.close()
+    if close:
+        w.close()
     return w

@@ -11,7 +11,9 @@ why:
   :meth:`McapWriter.finish_after_error` closes it in place after a failed write (disk full) by
   truncating it to its last complete chunk.
 
-Compression of chunks: ``zstd`` (rosbag2's default MCAP profile) or none.
+Compression of chunks: ``zstd`` (level 1, with chunk CRCs; rosbag2's own default is none, see
+docs/bags.md) or none. Metadata records can also be written at :meth:`McapWriter.close`, after
+the last chunk, as rosbag2 writes its final ``rosbag2`` record.
 """
 from __future__ import annotations
 
@@ -212,15 +214,17 @@ class McapWriter:
         st.message_count += n
         self.good_size = self._offset
 
-    def close(self) -> None:
-        """DataEnd, the summary and the footer; the file is then complete."""
+    def close(self, metadata: Sequence[tuple[str, Mapping[str, str]]] = ()) -> None:
+        """``metadata`` records (after the last chunk), DataEnd, the summary and the footer;
+        the file is then complete."""
         if self.closed:
             return
-        self._finish()
+        self._finish(metadata)
 
-    def finish_after_error(self) -> None:
+    def finish_after_error(self, metadata: Sequence[tuple[str, Mapping[str, str]]] = ()
+                           ) -> None:
         """Close a file whose last write failed (e.g. ENOSPC): truncate it to the last complete
-        chunk and write the summary for what is there."""
+        chunk and write ``metadata`` and the summary for what is there."""
         if self.closed:
             return
         self._file.truncate(self.good_size)
@@ -228,10 +232,18 @@ class McapWriter:
         with open(self.path, 'rb') as f:
             self._crc = zlib.crc32(f.read(self.good_size))
         self._offset = self.good_size
-        self._finish()
+        self._finish(metadata)
 
-    def _finish(self) -> None:
+    def _finish(self, metadata: Sequence[tuple[str, Mapping[str, str]]] = ()) -> None:
         f = self._file
+        if metadata:
+            blob = bytearray()
+            for name, items in metadata:
+                rec = metadata_record(name, items)
+                self._metadata_indexes.append((self._offset + len(blob), len(rec), name))
+                blob += rec
+            self._write(bytes(blob))
+            self._offset += len(blob)
         self._write(record(OP_DATA_END, U32.pack(self._crc)))
         summary_start = self._offset + 13
         parts: list[tuple[int, bytes]] = [

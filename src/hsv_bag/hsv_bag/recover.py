@@ -5,7 +5,8 @@ whose writer was killed (SIGKILL, a power cut) has no summary and maybe no final
 with corrupt bytes has chunks whose CRC fails. The MCAP file is scanned from its start
 (:func:`hsv_bag.mcap_recover.scan`): every chunk whose CRC checks out is kept, a corrupt region is
 skipped up to the next intact chunk, and a new, closed bag with a rebuilt ``metadata.yaml``
-(custom data from the bag's own MCAP metadata record) is written to ``NEW`` (default
+(custom data from the bag's own MCAP metadata record; a new ``rosbag2`` record of what the new
+file holds in place of the old ones) is written to ``NEW`` (default
 ``<BAG>-recovered``). The original is never changed. Exit codes: 0 recovered, 2 nothing to
 recover or a usage error (one line on stderr).
 """
@@ -23,14 +24,17 @@ from hsv_bag.rosbag2 import (
     CUSTOM_METADATA,
     MCAP_NAME,
     METADATA_NAME,
+    ROSBAG2_METADATA,
     BagError,
     BagTopic,
+    metadata_info,
     metadata_yaml,
     read_metadata,
+    rosbag2_record,
     write_atomic,
 )
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.status import ArgumentParser
+from hsv_msgs_py.status import ArgumentParser, console_entry
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,7 +74,8 @@ def recover(path: Path | str, out: Path | str | None = None) -> Recovered:
     except (BagError, KeyError, TypeError):
         qos = {}
     target.mkdir(parents=True)
-    writer = rewrite(found, target / MCAP_NAME, 'zstd')
+    writer = rewrite(found, target / MCAP_NAME, 'zstd', drop_metadata=(ROSBAG2_METADATA,),
+                     close=False)
     schemas = {s.id: s.name for s in found.schemas}
     topics = []
     for c in found.channels:
@@ -83,6 +88,8 @@ def recover(path: Path | str, out: Path | str | None = None) -> Recovered:
         topics.append(BagTopic(c.topic, schemas.get(c.schema_id, '?'), q))
     counts = [writer.channel_count(c.id) for c in found.channels]
     custom['hsv.recovered_from'] = str(source)
+    writer.close([rosbag2_record(metadata_info(topics, counts, writer.start_time_ns,
+                                               writer.end_time_ns, custom))])
     write_atomic(target / METADATA_NAME,
                  metadata_yaml(topics, counts, writer.start_time_ns, writer.end_time_ns, custom,
                                'zstd'))
@@ -109,5 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+cli = console_entry(main)     # the console script; a closed pipe ends it quietly (status)
+
 if __name__ == '__main__':
-    sys.exit(main())
+    cli()

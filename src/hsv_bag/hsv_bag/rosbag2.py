@@ -6,6 +6,13 @@ YAML form (so a player can offer the same QoS), ``type_description_hash`` (RIHS0
 ``ros_distro: jazzy`` and the run's ``custom_data``. The message definitions and hashes come
 from rosbags' Jazzy typestore.
 
+The MCAP file holds the bag's metadata as Jazzy's MCAP storage plugin writes it
+(``MCAPStorage::update_metadata``, rosbag2_storage_mcap 0.26): a Metadata record named
+``rosbag2`` with one key, ``serialized_metadata``, the YAML of the bag's ``BagMetadata`` (what
+``metadata.yaml`` holds under ``rosbag2_bagfile_information``), written when the file is opened
+(no messages yet) and again when it is closed (final counts and times; a reader takes the
+last). Beside it, our own ``hsv`` record holds the run's custom data from the start.
+
 Crash safety (docs/bags.md): :class:`BagWriter` builds the directory under a temporary name with
 its ``metadata.yaml`` and an MCAP file holding everything but messages, and renames it into
 place, so ``bag/`` never exists half made; the custom data is also in the MCAP file (a
@@ -39,6 +46,8 @@ METADATA_NAME = 'metadata.yaml'
 RESERVE_NAME = '.reserve'
 ROS_DISTRO = 'jazzy'
 CUSTOM_METADATA = 'hsv'          # name of the MCAP Metadata record holding custom_data
+ROSBAG2_METADATA = 'rosbag2'     # rosbag2's own MCAP Metadata record ...
+SERIALIZED_METADATA = 'serialized_metadata'   # ... and its key: the BagMetadata YAML
 RESERVE_STEP = 64 * 1024         # the disk reserve grows in steps of this many bytes
 RECOVER_HINT = 'rebuild it with: scripts/recover.sh {bag}'
 
@@ -89,9 +98,9 @@ def mcap_layout(topics: Sequence[BagTopic]) -> tuple[list[Schema], list[Channel]
     return list(schemas.values()), channels
 
 
-def metadata_yaml(topics: Sequence[BagTopic], counts: Sequence[int], start_ns: int,
-                  end_ns: int, custom_data: Mapping[str, str], compression: str) -> str:
-    """The text of ``metadata.yaml`` (rosbag2 version 9)."""
+def metadata_info(topics: Sequence[BagTopic], counts: Sequence[int], start_ns: int,
+                  end_ns: int, custom_data: Mapping[str, str]) -> dict[str, Any]:
+    """The bag's ``BagMetadata`` (rosbag2 version 9), as ``rosbag2_bagfile_information``."""
     total = int(sum(counts))
     duration = max(0, end_ns - start_ns) if total else 0
     start = start_ns if total else 0
@@ -114,10 +123,23 @@ def metadata_yaml(topics: Sequence[BagTopic], counts: Sequence[int], start_ns: i
         'custom_data': dict(custom_data) or None,
         'ros_distro': ROS_DISTRO,
     }
+    return info
+
+
+def metadata_yaml(topics: Sequence[BagTopic], counts: Sequence[int], start_ns: int,
+                  end_ns: int, custom_data: Mapping[str, str], compression: str) -> str:
+    """The text of ``metadata.yaml`` (rosbag2 version 9)."""
+    info = metadata_info(topics, counts, start_ns, end_ns, custom_data)
     return ('# rosbag2 bag (MCAP storage, chunk compression '
             f'{compression or "none"}); written by hsv_bag\n'
             + yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False,
                              allow_unicode=True, width=100))
+
+
+def rosbag2_record(info: Mapping[str, Any]) -> tuple[str, dict[str, str]]:
+    """The ``rosbag2`` MCAP Metadata record of a ``BagMetadata`` (see the module docstring)."""
+    return ROSBAG2_METADATA, {SERIALIZED_METADATA: yaml.safe_dump(
+        dict(info), sort_keys=False, allow_unicode=True, width=100)}
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -150,11 +172,13 @@ class BagWriter:
         os.chmod(tmp, 0o777 & ~umask)
         try:
             first = self._metadata([0] * len(self.topics), 0, 0)
-            # Closing rewrites it with counts and times: at most ~100 bytes more per topic.
-            self._metadata_size = len(first.encode()) + 100 * len(self.topics)
+            # Closing rewrites it with counts and times: at most ~100 bytes more per topic;
+            # the final rosbag2 record holds the same text again.
+            self._metadata_size = 2 * (len(first.encode()) + 100 * len(self.topics))
             write_atomic(tmp / METADATA_NAME, first)
             self._mcap = McapWriter(tmp / MCAP_NAME, schemas, self.channels,
-                                    [(CUSTOM_METADATA, self.custom_data)], compression)
+                                    [rosbag2_record(self._info([0] * len(self.topics), 0, 0)),
+                                     (CUSTOM_METADATA, self.custom_data)], compression)
             self._reserve_size = 0
             self._grow_reserve(tmp / RESERVE_NAME)
             os.rename(tmp, self.path)
@@ -167,6 +191,15 @@ class BagWriter:
 
     def _metadata(self, counts: Sequence[int], start: int, end: int) -> str:
         return metadata_yaml(self.topics, counts, start, end, self.custom_data, self.compression)
+
+    def _info(self, counts: Sequence[int], start: int, end: int) -> dict[str, Any]:
+        return metadata_info(self.topics, counts, start, end, self.custom_data)
+
+    def _final_record(self) -> list[tuple[str, dict[str, str]]]:
+        """The closing ``rosbag2`` record: the metadata of what the file holds."""
+        m = self._mcap
+        counts = [m.channel_count(c.id) for c in self.channels]
+        return [rosbag2_record(self._info(counts, m.start_time_ns, m.end_time_ns))]
 
     def _grow_reserve(self, path: Path | None = None) -> None:
         """Keep the reserve at least as large as closing the bag needs (summary + metadata)."""
@@ -212,7 +245,7 @@ class BagWriter:
     def _close_after_error(self) -> None:
         (self.path / RESERVE_NAME).unlink(missing_ok=True)
         try:
-            self._mcap.finish_after_error()
+            self._mcap.finish_after_error(self._final_record())
             self._write_metadata()
         except OSError:
             self._mcap.abandon()        # the bag stays recoverable from its chunks
@@ -232,7 +265,7 @@ class BagWriter:
             self.custom_data.update(custom_data)
         (self.path / RESERVE_NAME).unlink(missing_ok=True)
         try:
-            self._mcap.close()
+            self._mcap.close(self._final_record())
             self._write_metadata()
         except OSError as exc:
             self.error = exc

@@ -85,6 +85,12 @@ class RunBagWriter:
         """Contract topic name -> MCAP channel id."""
         return dict(self._cids)
 
+    @property
+    def bag_topics(self) -> list[str]:
+        """The bag's topic names, fully qualified ('/hsv/measured', '/ns/hsv/measured'), in
+        channel order: the form ``recorded_topics`` of the run record uses."""
+        return [t.name for t in self._bag.topics]
+
     def write_sample(self, t_ns: int, items: Sequence[tuple[str, bytes]]) -> None:
         """The messages of one sample (contract topic name, serialized message), in order.
         After a write error (the bag is then closed with its complete chunks) every further

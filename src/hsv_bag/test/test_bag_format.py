@@ -106,7 +106,8 @@ def test_the_mcap_library_reads_every_message_as_ours_every_crc_checked(name, ba
                          reader.iter_messages(log_time_order=False)]
         in_time_order = [(ch.topic, m.log_time, m.data) for _s, ch, m in
                          reader.iter_messages(log_time_order=True)]
-        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        records = [(m.name, m.metadata) for m in reader.iter_metadata()]
+        metadata = dict(records)                            # the last of a name, as rosbag2
     assert [(t, log, data) for t, log, _pub, data in in_file_order] == ours
     assert in_time_order == ours                        # file order is log-time order
     assert all(pub == log for _t, log, pub, _d in in_file_order)
@@ -118,7 +119,13 @@ def test_the_mcap_library_reads_every_message_as_ours_every_crc_checked(name, ba
         by_topic[t]: n for t, n in zip(*np.unique([t for t, _l, _d in ours], return_counts=True))}
     assert len(summary.chunk_indexes) == -(-(ours[-1][1] + 1) // CHUNK_PERIOD_NS)  # 1 s each
     assert st.channel_count == len(summary.channels) and st.schema_count == len(summary.schemas)
-    assert st.metadata_count == len(metadata) == 1 and 'hsv.run' in metadata['hsv']
+    # rosbag2's record when the file is opened, ours, rosbag2's when it is closed (Jazzy).
+    assert [n for n, _m in records] == ['rosbag2', 'hsv', 'rosbag2']
+    opened = yaml.safe_load(records[0][1]['serialized_metadata'])
+    assert opened['message_count'] == 0 and opened['ros_distro'] == 'jazzy'
+    assert st.metadata_count == len(records) == 3 and 'hsv.run' in metadata['hsv']
+    assert rosbag2_record_info(file) == yaml.safe_load(
+        (file.parent / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     for ch in summary.channels.values():
         assert ch.message_encoding == 'cdr'
         assert yaml.safe_load(ch.metadata['offered_qos_profiles'])[0]['reliability'] == \
@@ -126,6 +133,18 @@ def test_the_mcap_library_reads_every_message_as_ours_every_crc_checked(name, ba
         assert ch.metadata['topic_type_hash'].startswith('RIHS01_')
         schema = summary.schemas[ch.schema_id]
         assert schema.encoding == 'ros2msg' and schema.data    # the real ros2msg text
+
+
+def rosbag2_record_info(file: Path) -> dict:
+    """The BagMetadata of the file's last ``rosbag2`` Metadata record (the one Jazzy's MCAP
+    storage plugin reads), read with the `mcap` library: keys as Jazzy writes them."""
+    from mcap.reader import make_reader
+
+    with open(file, 'rb') as f:
+        found = [m.metadata for m in make_reader(f, validate_crcs=True).iter_metadata()
+                 if m.name == 'rosbag2']
+    assert found and all(list(m) == ['serialized_metadata'] for m in found)
+    return yaml.safe_load(found[-1]['serialized_metadata'])
 
 
 def library_doctor(path: Path) -> list[str]:
@@ -393,6 +412,9 @@ def test_recover_keeps_every_intact_chunk(kind, bags, tmp_path):
         else len(good) - len(got) <= expected_lost[kind]
     assert library_doctor(tmp_path / 'rec' / 'bag.mcap') == []
     assert open_bag(tmp_path / 'rec').custom_data['hsv.run'] == 'scenario: test\n'
+    info = rosbag2_record_info(tmp_path / 'rec' / 'bag.mcap')      # rebuilt, not the old one
+    assert info == yaml.safe_load((tmp_path / 'rec' / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information'] and info['message_count'] == r.messages
     assert (tmp_path / 'rec' / 'bag.mcap').exists() and path.exists()    # original kept
 
 
@@ -418,6 +440,7 @@ def test_a_full_disk_closes_the_bag_with_its_complete_chunks(tmp_path, monkeypat
     assert len(got) == 4 * 3 * CHUNK_PERIOD_NS // PERIOD_NS          # four complete chunks
     assert not (tmp_path / 'bag' / '.reserve').exists()
     assert library_doctor(tmp_path / 'bag' / 'bag.mcap') == []
+    assert rosbag2_record_info(tmp_path / 'bag' / 'bag.mcap')['message_count'] == len(got)
 
 
 def test_the_record_scanner_kernel_equals_its_py_func_and_the_reader(bag):

@@ -13,7 +13,7 @@ import pytest
 import yaml
 from conftest import ADRC_INTERNALS, SAMPLES
 
-from hsv_bag.inspect import format_ns, main
+from hsv_bag.inspect import format_ns, format_time_point, main
 from hsv_bag.rosbag2 import open_bag
 from hsv_bag.runbag import load_run
 from hsv_msgs_py import topics as T
@@ -36,23 +36,94 @@ def _run(argv, capsys):
     return code, cap.out, cap.err
 
 
+def _ros2_bag_info_head(storage: str, files: list[str], n_topics: int, distro: str
+                        ) -> list[str]:
+    """The lines Jazzy's ``ros2 bag info`` prints for a synthetic run (format_bag_metadata.cpp):
+    after an empty line, Files .. Topic information, then Service and Service information."""
+    end = format_time_point((SAMPLES - 1) * 10_000_000)
+    return ['', f'Files:             {files[0]}', 'Bag size:', f'Storage id:        {storage}',
+            f'ROS Distro:        {distro}', 'Duration:          2.000000000s',
+            f'Start:             {format_time_point(0)}', f'End:               {end}',
+            f'Messages:          {n_topics * SAMPLES}', 'Topic information: Topic: ']
+
+
+def _check_info(out: str, storage: str, files: list[str], distro: str = 'jazzy') -> None:
+    lines = out.splitlines()
+    head = _ros2_bag_info_head(storage, files, N_TOPICS, distro)
+    for got, want in zip(lines, head):
+        assert got.startswith(want), (got, want)
+    assert lines[1 + N_TOPICS + 8:1 + N_TOPICS + 10] == ['Service:           0',
+                                                         'Service information: ']
+    topic_lines = lines[9:9 + N_TOPICS]
+    assert all(x.startswith('Topic information: Topic: ' if i == 0 else ' ' * 19 + 'Topic: ')
+               for i, x in enumerate(topic_lines))
+    for t in T.RECORDED:
+        assert (f'Topic: {T.fully_qualified(t.name)} | Type: {t.type_name} | Count: {SAMPLES} | '
+                'Serialization Format: cdr') in [x[19:] for x in topic_lines]
+    for text in ('Run (custom_data hsv.run):', '  controller: adrc', '  source: offline',
+                 'Scenario (custom_data hsv.scenario):', '  name: nominal', '  duration_s: 2.0',
+                 f'Storage:           {storage}, '):
+        assert text in out, text
+    qos = next(i for i, x in enumerate(lines) if x.startswith('QoS:'))
+    assert all('reliable/keep_all/volatile' in x for x in lines[qos:qos + N_TOPICS])
+
+
 def test_info_is_what_ros2_bag_info_shows_plus_the_run(bag, run_dir, capsys):
     (mcap,) = bag.glob('*.mcap')
     code, out, err = _run([run_dir], capsys)     # a run directory works too
     assert code == 0 and err == ''
-    for text in (f'Files:             {mcap.name} (', 'Storage id:        mcap (chunks: 3',
-                 'ROS Distro:        jazzy', 'Duration:          2.000000000 s',
-                 'Start:             0.000000000 s (sim time)',
-                 'End:               2.000000000 s (sim time)',
-                 f'Messages:          {N_TOPICS * SAMPLES}', 'Integrity:         every CRC',
-                 'Run (custom_data hsv.run):', '  controller: adrc', '  source: offline',
-                 'Scenario (custom_data hsv.scenario):', '  name: nominal',
-                 '  duration_s: 2.0'):
-        assert text in out, text
-    for t in T.RECORDED:
-        line = next(x for x in out.splitlines() if f'Topic: {T.fully_qualified(t.name)} ' in x)
-        assert (f'Type: {t.type_name} | Count: {SAMPLES} | Serialization Format: cdr | QoS: '
-                'reliable/keep_all/volatile') in line
+    _check_info(out, 'mcap', [mcap.name])
+    assert 'Storage:           mcap, 3 chunks, compression zstd' in out
+    assert 'Integrity:         every CRC' in out
+
+
+@pytest.fixture(scope='module')
+def db3_bag(bag, tmp_path_factory):
+    """The synthetic run as a rosbag2 sqlite3 bag (rosbags' writer, version 9), with its
+    custom data and QoS."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    out = tmp_path_factory.mktemp('db3') / 'bag'
+    with AnyReader([bag]) as src, \
+            Writer(out, version=9, storage_plugin=StoragePlugin.SQLITE3) as dst:
+        for k, v in open_bag(bag).custom_data.items():
+            dst.set_custom_data(k, v)
+        conns = {c.id: dst.add_connection(c.topic, c.msgtype, typestore=src.typestore,
+                                          offered_qos_profiles=c.ext.offered_qos_profiles)
+                 for c in src.connections}
+        for c, t_ns, raw in src.messages():
+            dst.write(conns[c.id], t_ns, raw)
+    return out
+
+
+def test_info_of_a_sqlite3_bag_is_the_same_ros2_bag_info(db3_bag, capsys):
+    code, out, err = _run([db3_bag], capsys)
+    assert code == 0 and err == '', err
+    (db3,) = db3_bag.glob('*.db3')
+    _check_info(out, 'sqlite3', [db3.name], 'rosbags')      # the distro its writer names
+    assert 'Integrity:         sqlite3 integrity_check' in out
+
+
+def test_echo_and_csv_read_a_sqlite3_bag_as_its_mcap_original(bag, db3_bag, capsys):
+    for argv in (['--echo', 'hsv/measured', '--limit', '3'], ['--csv', 'hsv/eso/estimate']):
+        code_a, out_a, _ = _run([bag, *argv], capsys)
+        code_b, out_b, err_b = _run([db3_bag, *argv], capsys)
+        assert code_a == code_b == 0 and out_a == out_b and out_a, err_b
+
+
+def test_a_sqlite3_bag_whose_counts_disagree_is_one_line(db3_bag, tmp_path, capsys):
+    import shutil
+    import sqlite3
+
+    copy = tmp_path / 'bag'
+    shutil.copytree(db3_bag, copy)
+    (db3,) = copy.glob('*.db3')
+    with sqlite3.connect(db3) as db:
+        db.execute('DELETE FROM messages WHERE id = (SELECT MAX(id) FROM messages)')
+    code, out, err = _run([copy], capsys)
+    assert code == EXIT_CONFIG and out == '' and len(err.strip().splitlines()) == 1
+    assert 'metadata.yaml says' in err and 'the storage holds' in err
 
 
 def test_echo_prints_yaml_documents_with_stamps(bag, capsys):

@@ -14,6 +14,9 @@
   code 4. The bag is closed on every exit path: completion, error, Ctrl-C, SIGTERM, a full disk.
 * Structured status for the orchestrator (:mod:`hsv_msgs_py.status`): progress, warnings,
   completion, the bag's state.
+* Once a wall second the loop's health on ``/diagnostics`` (:mod:`hsv_bringup.diagnostics`):
+  simulated time, samples, real-time factor, the watchdog, the fit box. Not recorded.
+* With the live view, the nodes' logs (``/rosout``) and that status are served too.
 """
 if __name__ == '__main__':                 # a Ctrl-C while starting exits quietly (code 0)
     from hsv_msgs_py import stop_signals
@@ -29,6 +32,7 @@ import yaml
 from std_msgs.msg import String
 
 from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY, RunBagWriter
+from hsv_bringup import diagnostics
 from hsv_bringup.recording import RecorderConfig, silent_topic
 from hsv_msgs_py import status
 from hsv_msgs_py import topics as T
@@ -45,6 +49,9 @@ from hsv_plant.kernels import validity_mask
 from hsv_plant.vehicle import BOX_NAMES, FIT_BOX, validity_text
 
 _NEVER = -1
+ROSOUT = ('/rosout', 'rcl_interfaces/msg/Log')       # served by the live view, not recorded
+ROSOUT_DEPTH = 100
+ROSOUT_BACKLOG = 500       # log lines a client that subscribes mid-run gets first
 
 
 def _true_state_offsets() -> tuple[int, int, int]:
@@ -66,8 +73,9 @@ class Recorder(HsvNode):
         if self.cfg.live_view:     # before the bag: a port in use must leave no open bag
             from hsv_bringup.liveview import LiveView
             self.live = LiveView(self.cfg.live_view_host, self.cfg.live_view_port,
-                                 [(t.name, t.type_name) for t in self.sel.topics],
-                                 self.get_logger())
+                                 [(t.name, t.type_name) for t in self.sel.topics]
+                                 + [ROSOUT, (T.DIAGNOSTICS.name, T.DIAGNOSTICS.type_name)],
+                                 self.get_logger(), backlog={ROSOUT[0]: ROSOUT_BACKLOG})
             status.report('live_view', url=self.live.url)
         self.period_ns = T.sample_time_ns(self.cfg.sample_rate_hz)
         self.final_ns = T.final_step(self.cfg.duration_s, self.period_ns) * self.period_ns
@@ -94,6 +102,18 @@ class Recorder(HsvNode):
             T.qos_profile(T.QOS_LOOP), raw=True) for t in self.sel.topics}
         self.end_pub = self.create_publisher(String, T.RUN_END.name,
                                              T.qos_profile(T.RUN_END.qos))
+        self.diag_pub = self.create_publisher(T.message_class(T.DIAGNOSTICS.type_name),
+                                              T.DIAGNOSTICS.name,
+                                              T.qos_profile(T.DIAGNOSTICS.qos))
+        self.next_diag = 0.0
+        self.diag_last = (-1, 0.0)                   # (newest_ns, wall) at the last status
+        if self.live is not None:
+            from rclpy.qos import DurabilityPolicy, QoSProfile
+            # Transient local, as the nodes' /rosout publishers are: their start-up lines too.
+            self.create_subscription(T.message_class(ROSOUT[1]), ROSOUT[0], self._serve_log,
+                                     QoSProfile(depth=ROSOUT_DEPTH,
+                                                durability=DurabilityPolicy.TRANSIENT_LOCAL),
+                                     raw=True)
         self.gate = ReadyGate(self, [], [(s, 1) for s in self.subs.values()], role='recorder')
         self.started_wall = time.monotonic()
         self.next_progress = 0.0
@@ -194,12 +214,50 @@ class Recorder(HsvNode):
                                f'({self.bag.count} messages, loop {loop_s:.3f} s)')
         status.report('complete', t_s=T.seconds(self.final_ns), loop_wall_s=loop_s,
                       messages=self.bag.count)
+        self.publish_diagnostics(time.monotonic())         # the last status: complete
         self.finish()
 
+    def _serve_log(self, raw: bytes) -> None:
+        """A /rosout message to the live view, at the run's simulated time."""
+        if self.live is not None:
+            self.live.publish(ROSOUT[0], max(self.newest_ns, 0), raw)
+
     # -- watching -----------------------------------------------------------------------------
+    def publish_diagnostics(self, now: float) -> None:
+        """The loop's status on /diagnostics (and to the live view)."""
+        last_ns, last_wall = self.diag_last
+        newest = self.newest_ns
+        status_ = diagnostics.loop_status(
+            t_s=T.seconds(newest) if newest >= 0 else None,
+            samples=newest // self.period_ns + 1 if newest >= 0 else 0,
+            final_samples=self.final_ns // self.period_ns + 1,
+            sim_delta_s=T.seconds(newest - max(last_ns, 0)) if newest >= 0 else -1.0,
+            wall_delta_s=now - (last_wall or self.first_wall or now),
+            sim_run_s=T.seconds(newest) if newest >= 0 else -1.0,
+            wall_run_s=(self.last_wall or now) - (self.first_wall or now),
+            since_last_s=None if self.last_wall is None else now - self.last_wall,
+            watchdog_s=self.cfg.watchdog_s, box_events=self.box_events,
+            failure=None if self.failure is None else str(self.failure),
+            outcome=self.outcome)
+        self.diag_last = (newest, now)
+        try:
+            msg = diagnostics.diagnostic_array(status_, self.get_clock().now().to_msg(),
+                                               self.get_name())
+            self.diag_pub.publish(msg)
+            if self.live is not None:
+                from rclpy.serialization import serialize_message
+                self.live.publish(T.DIAGNOSTICS.name, max(newest, 0), serialize_message(msg))
+        except Exception as exc:                 # a status must never end the run
+            self.get_logger().warning(f'/diagnostics: not published ({exc})', once=True)
+
     def poll(self) -> None:
         self.gate.poll()
         now = time.monotonic()
+        if self.live is not None:
+            self.live.poll()
+        if now >= self.next_diag:
+            self.next_diag = now + diagnostics.PERIOD_S
+            self.publish_diagnostics(now)
         if self.cfg.progress_period_s > 0 and now >= self.next_progress:
             self.next_progress = now + self.cfg.progress_period_s
             if self.newest_ns >= 0:
@@ -219,13 +277,16 @@ class Recorder(HsvNode):
                       + silent_topic(loop, publishers, self.period_ns), EXIT_WATCHDOG)
 
     def fail(self, message: str, code: int = 3) -> None:
-        if self.failure is None:
+        first = self.failure is None
+        if first:
             self.outcome = f'failed: {message}'
             try:
                 self.end_pub.publish(String(data=self.outcome))
             except Exception:
                 pass
         super().fail(message, code)
+        if first and hasattr(self, 'diag_pub'):
+            self.publish_diagnostics(time.monotonic())     # the last status: ERROR
 
     # -- closing ------------------------------------------------------------------------------
     def _controller_name(self) -> str:
@@ -275,7 +336,7 @@ class Recorder(HsvNode):
             info['law'] = f'external node {name}' if name else 'external node'
         info['outcome'] = self.outcome
         info['outside_fit_box'] = list(self.box_events)
-        info['recorded_topics'] = [t.name for t in self.sel.topics]
+        info['recorded_topics'] = self.bag.bag_topics       # fully qualified, as in the bag
         error = None
         try:
             self.bag.close({RUN_KEY: yaml.safe_dump(info, sort_keys=False)})

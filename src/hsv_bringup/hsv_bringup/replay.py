@@ -72,7 +72,14 @@ from hsv_bringup.replay_plan import (
     wall_offset_s,
 )
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.status import EXIT_CONFIG, EXIT_LOOP, EXIT_OK, EXIT_WATCHDOG, one_line
+from hsv_msgs_py.status import (
+    EXIT_CONFIG,
+    EXIT_LOOP,
+    EXIT_OK,
+    EXIT_WATCHDOG,
+    console_entry,
+    one_line,
+)
 
 WAIT_POLL_S = 0.02           # subscriber-count polling period while waiting
 PUBLISH_STALL_S = 10.0       # wall time a full KEEP_ALL history may refuse publishing
@@ -392,5 +399,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
 
 
+cli = console_entry(main)     # the console script; a closed pipe ends it quietly (status)
+
 if __name__ == '__main__':
-    sys.exit(main())
+    cli()

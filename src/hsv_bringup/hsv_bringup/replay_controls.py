@@ -4,7 +4,10 @@ pause, resume and step (ROS-free but for the services, which take the player's n
 * :class:`Controls`: the state the player reads between messages (signal handler, pause flag,
   pending steps);
 * :func:`add_services`: ``~/pause``, ``~/resume``, ``~/toggle_paused`` and ``~/play_next``
-  (std_srvs/Trigger), as ``ros2 bag play`` offers them;
+  (std_srvs/Trigger), the actions ``ros2 bag play`` offers. Not under rosbag2's names
+  (``/rosbag2_player/pause`` ...): those use rosbag2_interfaces types, which this environment
+  has no wheel for, and a service of another type under the same name would only confuse a
+  client that names rosbag2's type;
 * :func:`read_keyboard`: space pauses or resumes, s steps one sample (a terminal's stdin).
 """
 from __future__ import annotations

@@ -2,7 +2,9 @@
 
 ``hsv-run [--controller backstepping|adrc|none] [--scenario NAME] [--set KEY=VALUE ...]
 [--duration S] [--out DIR] [--clock-rate HZ] [--record-topics T,..] [--record-exclude T,..]
-[--real-time-factor X] [--live-view] [--plot] ...`` (``--help`` for all options)
+[--real-time-factor X] [--live-view] [--plot] [--namespace NS] ... [--ros-args ARGS...]``
+(``--help`` for all options; everything after ``--ros-args`` goes to every node, as
+``ros2 launch`` users give it)
 
 The command: its options, every check before the run directory is created, and the run
 directory's fate; the run itself (the processes, the watch loop, the report) is
@@ -26,6 +28,7 @@ if __name__ == '__main__' or sys.argv[0].rsplit('/', 1)[-1] == 'hsv-run':
 
 import argparse
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -73,7 +76,35 @@ def build_run_parser() -> argparse.ArgumentParser:
                     help=f'port of the live view (default {LIVE_VIEW_PORT}; 0: any free port)')
     ap.add_argument('--plot', action='store_true',
                     help='also write the figures of compare.sh for this run into its directory')
+    ap.add_argument('--namespace', default='/', metavar='NS',
+                    help='run every node in this ROS namespace: topics /NS/hsv/..., /clock '
+                         'stays global (default: the root namespace)')
+    ap.epilog = ('--ros-args ARGS...: everything after it is given to every node (e.g. '
+                 '--ros-args --log-level debug)')
     return ap
+
+
+ROS_ARGS = '--ros-args'
+_NAMESPACE = re.compile(r'(/[A-Za-z_][A-Za-z0-9_]*)+')
+NAMESPACE_ALLOWED = ("'/' or names of letters, digits and '_' not starting with a digit, "
+                     "separated by single '/' (e.g. run1 or /fleet/run1)")
+
+
+def split_ros_args(argv: list[str]) -> tuple[list[str], tuple[str, ...]]:
+    """(hsv-run's own arguments, what follows ``--ros-args``: given to every node)."""
+    if ROS_ARGS not in argv:
+        return argv, ()
+    i = argv.index(ROS_ARGS)
+    return argv[:i], tuple(argv[i + 1:])
+
+
+def check_namespace(text: str) -> str:
+    """``--namespace`` as the absolute ROS namespace it names ('run1' -> '/run1'), or a
+    one-line ConfigError (ROS's rules for a namespace)."""
+    ns = text if text.startswith('/') else '/' + text
+    if ns == '/' or (_NAMESPACE.fullmatch(ns) and len(ns) < 200):
+        return ns
+    raise ConfigError(f'--namespace {text!r} is not allowed: allowed {NAMESPACE_ALLOWED}')
 
 
 def clock_every(rate_hz: float | None, sample_rate_hz: float) -> int:
@@ -109,12 +140,15 @@ def options_of(args: argparse.Namespace, scenario: Scenario) -> GraphOptions:
         record_force=args.record_force, compression=args.compression,
         real_time_factor=args.real_time_factor, controller_name=args.controller_name,
         live_view=args.live_view, live_view_host=args.live_view_host,
-        live_view_port=args.live_view_port, quiet=args.quiet)
+        live_view_port=args.live_view_port, quiet=args.quiet,
+        namespace=check_namespace(args.namespace), ros_args=getattr(args, 'ros_args', ()))
 
 
 def main(argv: list[str] | None = None) -> int:
     stop_signals.defer()                  # (again, for a caller that imported this module)
-    args = build_run_parser().parse_args(argv)
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else list(argv))
+    args = build_run_parser().parse_args(own)
+    args.ros_args = ros_args
     run_dir: Path | None = None
     existed = False
     try:

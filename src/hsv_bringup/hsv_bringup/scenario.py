@@ -213,10 +213,13 @@ def run_info(s: Scenario, controller: str, source: str, describe: str,
             'initial_pitch_deg': math.degrees(phi0)}
 
 
-def parameters_yaml(nodes: dict[str, Any]) -> str:
+def parameters_yaml(nodes: dict[str, Any], namespace: str = '/') -> str:
     """The ROS parameter file of nodes (``/<node>: ros__parameters: ...`` with use_sim_time),
-    the form ``--params-file`` reads; stored in every run bag too."""
-    doc = {f'/{role}': {'ros__parameters': {'use_sim_time': True, **flatten(cfg)}}
+    the form ``--params-file`` reads; stored in every run bag too (in the root namespace's
+    form). ``namespace``: the nodes' namespace (``/<ns>/<node>:``, their fully qualified
+    names, which is what a parameter file matches)."""
+    prefix = namespace.rstrip('/')
+    doc = {f'{prefix}/{role}': {'ros__parameters': {'use_sim_time': True, **flatten(cfg)}}
            for role, cfg in nodes.items()}
     return yaml.safe_dump(doc, sort_keys=False)
 

@@ -15,6 +15,8 @@ import math
 import sys
 from collections.abc import Sequence
 
+from hsv_msgs_py.status import console_entry
+
 __all__ = ['main']
 
 _PROG = 'hsv-trim'
@@ -109,5 +111,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+cli = console_entry(main)     # the console script; a closed pipe ends it quietly (status)
+
 if __name__ == '__main__':
-    sys.exit(main())
+    cli()

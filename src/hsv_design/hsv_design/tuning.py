@@ -69,7 +69,6 @@ import argparse
 import dataclasses
 import datetime
 import math
-import sys
 import time
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -80,6 +79,7 @@ from hsv_controller.gains import GainTable, load_gain_table, save_gain_table
 from hsv_design import tuning_kernels as K
 from hsv_eso.eso import EsoConfig, EsoState, eso_gains
 from hsv_msgs_py.config import param, sample_rate_param, validate
+from hsv_msgs_py.status import console_entry
 
 __all__ = ['PitchModel', 'TuningConfig', 'StepMetrics', 'PointResult', 'prepare',
            'step_metrics', 'tuning_cost', 'closed_loop_matrix', 'spectral_radius',
@@ -409,5 +409,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'wrote {args.out} in {elapsed:.1f} s')
     return 0
 
+cli = console_entry(main)     # the console script; a closed pipe ends it quietly (status)
+
 if __name__ == '__main__':
-    sys.exit(main())
+    cli()

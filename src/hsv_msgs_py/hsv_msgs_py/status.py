@@ -25,8 +25,8 @@ from collections.abc import Callable
 from typing import Any
 
 __all__ = ['STATUS_FD_VAR', 'report', 'parse', 'EXIT_OK', 'EXIT_FAILED', 'EXIT_CONFIG',
-           'EXIT_LOOP', 'EXIT_WATCHDOG', 'EXIT_INTERRUPTED', 'exit_now', 'ArgumentParser',
-           'usage_error_line', 'one_line', 'command_error', 'console_entry']
+           'EXIT_LOOP', 'EXIT_WATCHDOG', 'EXIT_INTERRUPTED', 'EXIT_PIPE', 'exit_now',
+           'ArgumentParser', 'usage_error_line', 'one_line', 'command_error', 'console_entry']
 
 # The exit codes of every process of the product (nodes, run.sh, the tools), one table:
 EXIT_OK = 0              # done, or a clean external shutdown (Ctrl-C of a node, SIGTERM)
@@ -37,6 +37,8 @@ EXIT_LOOP = 3            # malformed or non-finite loop data, a protocol violati
 EXIT_WATCHDOG = 4        # a loop topic went silent or start-up timed out; replay: the wait
                          # for subscribers timed out
 EXIT_INTERRUPTED = 130   # the orchestrator (run.sh, simulate.sh, campaign.sh) on Ctrl-C
+EXIT_PIPE = 141          # a command whose reader closed the pipe (`hsv-trim ... | head -1`):
+                         # 128 + SIGPIPE, what the shell reports for coreutils in that case
 
 STATUS_FD_VAR = 'HSV_STATUS_FD'
 _stream = None
@@ -130,10 +132,37 @@ def command_error(prog: str, exc: BaseException | str, code: int = EXIT_CONFIG) 
     return code
 
 
+def _stdout_closed() -> bool:
+    """Whether stdout's reader is gone: flushing it raises BrokenPipeError (EPIPE)."""
+    import sys
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return True
+    except (OSError, ValueError):
+        pass
+    return False
+
+
 def console_entry(main: Callable[[], int]) -> Callable[[], None]:
-    """The console entry point ``cli`` of a command: its ``main()``, then :func:`exit_now`
-    with the code it returned (no interpreter teardown)."""
+    """The console entry point ``cli`` of a command (its console script and its ``python -m``
+    both call it): its ``main()``, then :func:`exit_now` with the code it returned (no
+    interpreter teardown).
+
+    In a pipe whose reader has stopped reading (``hsv-trim ... | head -1``) the command ends
+    quietly with ``EXIT_PIPE`` (141 = 128 + SIGPIPE, what the shell reports for ``cat`` or
+    ``yes`` there, so ``set -o pipefail`` treats it alike): a write to stdout, or the flush
+    of what is left at the end, raises BrokenPipeError, and neither a traceback nor Python's
+    "Exception ignored" line at teardown is printed. Python ignores SIGPIPE, so the write
+    fails with EPIPE instead of ending the process; restoring SIGPIPE's default is not done,
+    because it would also end a process on a socket whose peer has gone (the live view)."""
     def cli() -> None:
         """The console entry point: main(), then exit without the interpreter's teardown."""
-        exit_now(main())
+        try:
+            code = main()
+        except BrokenPipeError:
+            code = EXIT_PIPE
+        if code != EXIT_PIPE and _stdout_closed():
+            code = EXIT_PIPE
+        exit_now(code)
     return cli

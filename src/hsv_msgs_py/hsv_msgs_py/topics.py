@@ -116,6 +116,7 @@ class QosSpec:
 QOS_LOOP = 'loop'
 QOS_CLOCK = 'clock'
 QOS_LATCHED = 'latched'
+QOS_STATUS = 'status'
 _LOOP_QOS = QosSpec('keep_all', 0, 'reliable', 'volatile',
                     'lock-step loop data: nothing may drop')
 # The named profiles, one line each on why (as rclpy's qos.py does).
@@ -128,6 +129,10 @@ QOS_PROFILES = {
     # with depth 1 ready messages of several nodes arriving together overwrite each other.
     QOS_LATCHED: QosSpec('keep_last', 16, 'reliable', 'transient_local',
                          'readiness announcements, latched for late joiners'),
+    # ROS's default profile, as diagnostic_updater publishes /diagnostics: a monitor that
+    # joins late sees the next second's status, nothing older.
+    QOS_STATUS: QosSpec('keep_last', 10, 'reliable', 'volatile',
+                        'status once a wall second, for monitors'),
 }
 
 
@@ -204,11 +209,19 @@ RUN_END = Topic('hsv/run/end', 'std_msgs/msg/String', QOS_LATCHED, RECORDER_ROLE
                 "'failed: <reason>'; a node on the loop topics can exit when it arrives",
                 on_loop=False)
 
+DIAGNOSTICS = Topic(
+    '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', QOS_STATUS, RECORDER_ROLE,
+    ('any monitor (rqt_robot_monitor, Foxglove)',), (),
+    "once a wall second, not recorded: one status 'recorder: loop' with the simulated time, "
+    'samples written, real-time factor, watchdog, and fit box (level WARN outside it, ERROR '
+    'once the run failed)', on_loop=False)
+
 RECORDED = (CLOCK, MEASURED, TRUE_STATE, REFERENCE, ESTIMATE, FIN_CMD, INTERNALS)
 # What the tools need of a run (compare, inspect, metrics): recorded unless the user insists.
 REQUIRED = (MEASURED, TRUE_STATE, REFERENCE, ESTIMATE, FIN_CMD)
 LOOP = tuple(t for t in RECORDED if t.on_loop)
 BY_NAME = {t.name: t for t in RECORDED}
+UNRECORDED = (READY, RUN_END, DIAGNOSTICS)   # the run's own topics: in no bag
 
 MEASURED_CODEC = JointStateCodec(MEASURED.fields, 2, 2)
 TRUE_STATE_CODEC = JointStateCodec(TRUE_STATE_FIELDS, len(TRUE_STATE_FIELDS))
@@ -330,7 +343,7 @@ def fully_qualified(name: str, namespace: str = '/') -> str:
 def contract_topic(name: str) -> Topic | None:
     """The contract topic a (possibly namespaced, fully qualified) bag topic name is, if any:
     '/hsv/measured' and '/run1/hsv/measured' are both ``MEASURED``; '/clock' is ``CLOCK``."""
-    for t in RECORDED + (READY, RUN_END):
+    for t in RECORDED + UNRECORDED:
         if t.name.startswith('/'):
             if name == t.name:
                 return t
@@ -371,7 +384,7 @@ def topic_table_markdown() -> str:
     """The README's topic table, generated from the contract."""
     rows = ['| topic | type | QoS | publisher | subscribers | content (SI, rad) |',
             '|---|---|---|---|---|---|']
-    for t in RECORDED + (READY, RUN_END):
+    for t in RECORDED + UNRECORDED:
         rows.append(f'| `{t.name}` | `{t.type_name}` | {t.qos} | {t.publisher} | '
                     f'{", ".join(t.subscribers)} | {t.doc}'
                     + (f'; fields: {", ".join(t.fields)}' if t.fields and t.type_name.endswith(

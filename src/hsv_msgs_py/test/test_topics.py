@@ -131,7 +131,8 @@ def test_qos_table_and_its_rosbag2_form():
     assert latched.depth == 16 and latched.durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert T.QOS_PROFILES[T.QOS_CLOCK] is T.QOS_PROFILES[T.QOS_LOOP]
     assert T.qos_rosbag2(T.QOS_LATCHED)['durability'] == 'transient_local'
-    with pytest.raises(ValueError, match="unknown QoS kind 'x': allowed loop, clock, latched"):
+    with pytest.raises(ValueError,
+                       match="unknown QoS kind 'x': allowed loop, clock, latched, status"):
         T.qos_profile('x')
 
 

@@ -38,7 +38,7 @@ from hsv_bringup.figures import DPI, FIGURES, Plotted, write_figures  # noqa: F4
 from hsv_bringup.metrics import COLUMNS, TIE_REL, Metrics, format_table
 from hsv_bringup.results import MissingTopics, label, metrics_of, run_info_of
 from hsv_msgs_py.config import flatten_mapping
-from hsv_msgs_py.status import EXIT_OK, ArgumentParser, command_error
+from hsv_msgs_py.status import EXIT_OK, EXIT_PIPE, ArgumentParser, command_error, console_entry
 
 # Two spans are "the same" within this (stamps are exact integer ns, seconds are float).
 SPAN_TOL_S = 1e-9
@@ -272,15 +272,17 @@ def main(argv: list[str] | None = None) -> int:
         result = compare_runs(args.bags, out)
     except (BagError, MissingTopics, ValueError, OSError) as exc:
         return command_error('hsv-compare', exc)
+    code = EXIT_OK
     try:
         print(result['table'], flush=True)
-    except BrokenPipeError:              # `compare.sh ... | head`
-        import os
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except BrokenPipeError:              # `compare.sh ... | head`: still say what was written,
+        code = EXIT_PIPE                 # then end quietly as every command (console_entry)
     print(f'hsv-compare: wrote metrics.md, metrics.json and '
           f'{", ".join(n + ".png" for n in FIGURES)} to {out}', file=sys.stderr)
-    return EXIT_OK
+    return code
 
+
+cli = console_entry(main)     # the console script; a closed pipe ends it quietly (status)
 
 if __name__ == '__main__':
-    sys.exit(main())
+    cli()

@@ -33,6 +33,7 @@ from hsv_bag.runbag import SCENARIO_KEY, load_run
 from hsv_bringup.offline import simulate
 from hsv_bringup.results import metrics_of
 from hsv_bringup.scenario import load_scenario
+from hsv_msgs_py.status import console_entry
 from hsv_studies.compare import compare_runs
 from hsv_studies.reproduce_report import (
     CAMPAIGN_FIGURES,
@@ -185,5 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+cli = console_entry(main)     # the console script; a closed pipe ends it quietly (status)
+
 if __name__ == '__main__':
-    sys.exit(main())
+    cli()
