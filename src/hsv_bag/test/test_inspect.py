@@ -13,7 +13,8 @@ import pytest
 import yaml
 from conftest import ADRC_INTERNALS, SAMPLES
 
-from hsv_bag.inspect import format_ns, format_time_point, main
+from hsv_bag.inspect import format_time_point, main
+from hsv_bag.messages import format_ns
 from hsv_bag.rosbag2 import open_bag
 from hsv_bag.runbag import load_run
 from hsv_msgs_py import topics as T

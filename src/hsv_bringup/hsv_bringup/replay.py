@@ -58,7 +58,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hsv_bag.inspect import format_ns
+from hsv_bag.messages import format_ns
 from hsv_bag.rosbag2 import BagError
 from hsv_bringup.replay_controls import SLEEP_SLICE_S, Controls, Stop, add_services, read_keyboard
 from hsv_bringup.replay_plan import (

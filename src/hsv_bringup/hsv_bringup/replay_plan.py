@@ -20,7 +20,7 @@ from typing import Any
 
 import yaml
 
-from hsv_bag.inspect import format_ns, match_topic
+from hsv_bag.messages import format_ns, match_topic
 from hsv_bag.rosbag2 import BagError, open_bag
 from hsv_msgs_py import topics as T
 
