@@ -19,7 +19,7 @@ from hsv_msgs_py import topics as T
 from hsv_msgs_py.b0 import B0Config, compile_b0
 from hsv_msgs_py.config import ConfigError, flatten, from_flat
 from hsv_msgs_py.kernels import B0_LIVE, B0_SCHEDULE, B0Table, as_float_array
-from hsv_testing.kernels import assert_compiled_equals_py_func, result_difference
+from hsv_testing.kernels import assert_compiled_equals_py_func
 from hsv_testing.kernels import kernels_of as _kernels
 
 # No fastmath: a compiled kernel performs the same IEEE operations in the same order as its
@@ -178,28 +178,3 @@ def test_as_float_array_is_a_writable_contiguous_copy():
     assert out.tolist() == [0.0, 2.0, 3.0, 5.0]
     out[0] = 99.0
     assert src[0, 0] == 0
-
-
-def test_result_difference_sees_every_kind_of_difference():
-    """The comparison helper itself: one ulp, NaN vs a number, inf vs a number, a bool, an
-    array element, a length and a NamedTuple class all count; NaN vs NaN does not."""
-    from typing import NamedTuple
-
-    class A(NamedTuple):
-        x: float
-        y: float
-
-    class B(NamedTuple):
-        x: float
-        y: float
-
-    one = 1.0
-    assert result_difference((one, 2.0), (one, 2.0)) == 0.0
-    assert result_difference(A(math.nan, 1.0), A(math.nan, 1.0)) == 0.0
-    assert result_difference(A(math.inf, 1.0), A(math.inf, 1.0)) == 0.0
-    assert 0.0 < result_difference(A(one, 0.0), A(math.nextafter(one, 2.0), 0.0)) < 1e-15
-    assert result_difference(1e-300, 0.0) > 0.0
-    for a, b in ((A(math.nan, 1.0), A(0.0, 1.0)), (math.inf, 1e308), (-math.inf, math.inf),
-                 (True, False), (True, 1.0), (A(1.0, 2.0), B(1.0, 2.0)), ((1.0,), (1.0, 2.0)),
-                 (np.array([1.0, 2.0]), np.array([1.0, 3.0])), (np.zeros(2), np.zeros(3))):
-        assert result_difference(a, b) > 0.0, (a, b)

@@ -60,6 +60,21 @@ def test_result_difference_compares_structures_field_by_field():
     assert result_difference(np.array([0.0, 0.25]), np.array([0.0, 0.0])) == 0.25
 
 
+def test_result_difference_sees_every_kind_of_difference():
+    """The comparison helper itself: one ulp, NaN vs a number, inf vs a number, a bool, an
+    array element, a length and a NamedTuple class all count; NaN vs NaN does not."""
+    one = 1.0
+    assert result_difference((one, 2.0), (one, 2.0)) == 0.0
+    assert result_difference(A(math.nan, 1.0), A(math.nan, 1.0)) == 0.0
+    assert result_difference(A(math.inf, 1.0), A(math.inf, 1.0)) == 0.0
+    assert 0.0 < result_difference(A(one, 0.0), A(math.nextafter(one, 2.0), 0.0)) < 1e-15
+    assert result_difference(1e-300, 0.0) > 0.0
+    for a, b in ((A(math.nan, 1.0), A(0.0, 1.0)), (math.inf, 1e308), (-math.inf, math.inf),
+                 (True, False), (True, 1.0), (A(1.0, 2.0), B(1.0, 2.0)), ((1.0,), (1.0, 2.0)),
+                 (np.array([1.0, 2.0]), np.array([1.0, 3.0])), (np.zeros(2), np.zeros(3))):
+        assert result_difference(a, b) > 0.0, (a, b)
+
+
 def test_kernels_of_names_only_the_kernels_defined_in_the_module():
     module = types.ModuleType('my_law')
 
