@@ -15,7 +15,11 @@ machines are shared and noisy); every ratio is of two figures of this run. Secti
    recorder without true state and internals) the whole run, the loop, the step time against
    its CPU bound (deliveries a step x CPU per delivery / cores, from the round trips of a
    minimal ping-pong measured here) and the start-up cost (whole minus loop); real-time pacing
-   against the asked factor; bag compression ratio and cost.
+   against the asked factor; bag compression ratio and cost;
+4. laws and interface (scripts/bench_laws.py): the loop kernel's µs a step of every shipped law
+   and of the example package's law, and the law interface against the hard-wired loop before it;
+5. external campaigns (scripts/bench_external.py): node-graph runs per minute of a campaign with
+   an external controller node, with --graph-jobs 1 and 2.
 
 Every duration, rate and count is the scenario's (or this script's parameter below); the node
 graph's figures are read from the run's ``metrics.json`` (its ``timing``).
@@ -38,7 +42,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 PY = sys.executable
 REPEAT = 3
-SECTIONS = ('loop', 'writer', 'campaign', 'dask', 'graph')   # --only; writer: part of loop
+SECTIONS = ('loop', 'writer', 'campaign', 'dask', 'graph', 'laws', 'interface',  # --only;
+            'external')
+# writer: part of loop; laws, interface: scripts/bench_laws.py; external: bench_external.py
 LOOP_SCENARIO = 'disturbed'         # sections 1 and 2 (the campaigns' default scenario)
 GRAPH_SCENARIO = 'nominal'          # section 3: hsv-run's default scenario and controller
 COMMAND_DURATIONS_S = (10.0, 1500.0)   # hsv-simulate: a short and a long run
@@ -81,11 +87,11 @@ def loop_section(n: int) -> dict[str, float]:
     c = node_configs(s, 'backstepping')
     lp = L.compile_loop(c.plant, c.reference, c.eso, c.controller)
     no_env, no_tr = np.zeros(0), np.zeros((0, L.N_TRACE))
-    L.run_loop(lp, L.loop_init(lp), lp.final_step, no_tr, no_env, 1)       # warm
+    L.run_loop(lp, L.loop_init(lp), L.law_work(lp), lp.final_step, no_tr, no_env, 1)       # warm
 
     def kernel() -> float:
         t0 = time.perf_counter()
-        L.run_loop(lp, L.loop_init(lp), lp.final_step, no_tr, no_env, 1)
+        L.run_loop(lp, L.loop_init(lp), L.law_work(lp), lp.final_step, no_tr, no_env, 1)
         return time.perf_counter() - t0
 
     def runner(bag: bool) -> float:
@@ -482,7 +488,8 @@ def main() -> int:
     ap = ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--repeat', type=int, default=REPEAT, help='repeats of each figure (3)')
     ap.add_argument('--only', default='', help='comma-separated sections: loop,campaign,dask,'
-                    'graph (default all); writer: the bag-writer part of loop alone')
+                    'graph,laws,interface,external (default all); writer: the bag-writer part '
+                    'of loop alone')
     args = ap.parse_args()
     only = {x.strip() for x in args.only.split(',') if x.strip()}
     unknown = sorted(only - set(SECTIONS))
@@ -513,6 +520,15 @@ def main() -> int:
     if 'graph' in only:
         graph_section(n)
         pacing_section(n)
+    if 'laws' in only:
+        from bench_laws import laws_section
+        laws_section(n)
+    if 'interface' in only:
+        from bench_laws import interface_section
+        interface_section(n)
+    if 'external' in only:
+        from bench_external import external_section
+        external_section(n)
     say(f'\nload average at the end {os.getloadavg()[0]:.2f}')
     return 0
 

@@ -38,6 +38,10 @@ COMMANDS = {
                  "'round' (choose from 'flat', 'spherical')"),
     'hsv-tune-adrc': ('hsv_design.tuning', ['--out', 'g.yaml'],
                       ['--out', 'g.yaml', '--seed', 'x'], "'x' (allowed a whole number"),
+    'hsv-tune': ('hsv_studies.tune', ['--law', 'adrc', '--params', 'kp_ps2', '--bounds', '1:2',
+                                      '--out', 't.yaml'],
+                 ['--law', 'adrc', '--params', 'kp_ps2', '--bounds', '1:2', '--out', 't.yaml',
+                  '--draws', 'x'], "'x' (allowed a whole number"),
     'bench.py': (None, [], ['--repeat', 'abc'], "'abc' (allowed a whole number"),
 }
 PROG = {'hsv-reproduce': 'reproduce'}   # the name its progress lines use too

@@ -23,7 +23,8 @@ from hsv_reference.node import ReferenceNode
 
 pytestmark = pytest.mark.ros
 # The node of each role, in the contract's start order (each node's name is its role, checked).
-NODES = dict(zip(T.ROLES, (Recorder, ReferenceNode, EsoNode, ControllerNode, PlantNode)))
+NODES = {T.RECORDER_ROLE: Recorder, T.REFERENCE_ROLE: ReferenceNode, T.ESO_ROLE: EsoNode,
+         T.CONTROLLER_ROLE: ControllerNode, T.PLANT_ROLE: PlantNode}
 DEADLINE_S = 120.0
 
 
@@ -39,7 +40,7 @@ def test_nodes_built_in_one_process_give_the_offline_bag(tmp_path, controller):
     nodes = {}
     try:
         nodes = {role: cls(cfgs[role], context=ctx) for role, cls in NODES.items()}
-        assert [n.get_name() for n in nodes.values()] == list(T.ROLES)
+        assert [n.get_name() for n in nodes.values()] == [r for r in T.ROLES if r in NODES]
         executor = SingleThreadedExecutor(context=ctx)
         for node in nodes.values():
             executor.add_node(node)

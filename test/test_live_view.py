@@ -32,7 +32,7 @@ from hsv_bag.rosbag2 import message_definition, open_bag
 from hsv_bringup.liveview import SUBPROTOCOL, LiveView
 from hsv_bringup.recording import LIVE_VIEW_HOST, LIVE_VIEW_PORT, RecorderConfig
 from hsv_bringup.run import build_run_parser
-from hsv_controller.core import BACKSTEPPING_FIELDS
+from hsv_controller.backstepping import BACKSTEPPING_FIELDS
 from hsv_msgs_py import topics as T
 
 LAYOUT = (Path(__file__).resolve().parent.parent / 'src' / 'hsv_bringup' / 'hsv_bringup'

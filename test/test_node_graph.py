@@ -63,7 +63,7 @@ def assert_bags_equal(a, b):
     assert not diff, f'{len(diff)} messages differ, the first: {ma[diff[0]][:2]}'
 
 
-@pytest.mark.parametrize('controller', ['backstepping', 'adrc'])
+@pytest.mark.parametrize('controller', ['backstepping', 'adrc', 'sliding_mode'])
 def test_graph_run_equals_offline_run(ros_launch, tmp_path, controller):
     scenario = _scenario()
     bag = start_graph(ros_launch, scenario, controller, tmp_path / 'graph')
@@ -78,6 +78,7 @@ def test_graph_run_equals_offline_run(ros_launch, tmp_path, controller):
     fields = set(run.internals)
     assert ('gamma_hat' in fields) == (controller == 'backstepping')
     assert ('kp_ps2' in fields) == (controller == 'adrc')
+    assert ('surface_radps' in fields) == (controller == 'sliding_mode')
     # The run record names its topics as the bag does (fully qualified).
     recorded = __import__('yaml').safe_load(run.custom_data['hsv.run'])['recorded_topics']
     assert recorded == [T.fully_qualified(t.name) for t in T.RECORDED]

@@ -162,12 +162,20 @@ def test_manifest_is_a_format_3_ament_python_package(pkg):
         assert not duplicates, f'{pkg}: <{tag}> listed twice: {duplicates}'
 
 
+# Imports that the caller provides and that cannot be declared: hsv_testing.laws checks a law
+# of hsv_controller's law interface, so whoever calls it has hsv_controller (and hsv_msgs_py
+# under it); every package's tests depend on hsv_testing, so declaring them would be a cycle.
+CALLER_PROVIDED = {'hsv_testing': {'hsv_controller': {'hsv_testing/hsv_testing/laws.py'},
+                                   'hsv_msgs_py': {'hsv_testing/hsv_testing/laws.py'}}}
+
+
 @pytest.mark.parametrize('pkg', PACKAGES)
 def test_exec_depends_equal_what_the_code_imports(pkg):
     imported = _keys_of(SRC / pkg / pkg, pkg)
     declared = set(_depends(_manifest(pkg), 'exec_depend'))
+    provided = CALLER_PROVIDED.get(pkg, {})
     missing = {key: sorted(files) for key, files in sorted(imported.items())
-               if key not in declared}
+               if key not in declared and not files <= provided.get(key, set())}
     unused = sorted(declared - set(imported))
     assert not missing, (f'{pkg}: imported but not an <exec_depend> in '
                          f'src/{pkg}/package.xml: {missing}')

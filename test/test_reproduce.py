@@ -26,12 +26,15 @@ def test_reproduce_writes_report_and_figures(tmp_path):
         assert heading in report, heading
     # every figure the report links exists and is a PNG
     links = re.findall(r'\]\((figures/[^)]+\.png)\)', report)
-    assert len(links) == 18 + 3
+    assert len(links) == 3 * 7 + 3           # 7 figures per set (internals too), campaign
     for rel in links:
         assert (out / rel).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', rel
     data = json.loads((out / 'results.json').read_text())
     assert set(data['sets']) == {'nominal', 'disturbed', 'paper_literal'}
-    assert len(data['dispersion']) == 8
+    laws = list(data['campaign']['controllers'])
+    assert laws == ['backstepping', 'adrc', 'sliding_mode']      # the shipped laws
+    assert len(data['dispersion']) == 4 * len(laws)              # 4 corners x laws
+    assert set(data['sets']['nominal']) == set(laws) == set(data['laws'])
     assert data['campaign']['runs'] == 6
     # the numbers in the report are the computed ones
     rms = data['sets']['nominal']['backstepping']['rms_err_deg']

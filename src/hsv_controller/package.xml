@@ -16,8 +16,11 @@
        GA re-tuning of the ADRC gains is design work (hsv_design, hsv-tune-adrc).
        rclpy comes through hsv_msgs_py.rosnode (not imported here). -->
   <exec_depend>hsv_msgs_py</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

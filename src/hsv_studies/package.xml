@@ -20,6 +20,7 @@
   <!-- python3-distributed-pip: Dask execution of campaigns (campaign.py, import
        distributed; PyPI dask[distributed], which brings dask). -->
   <exec_depend>hsv_msgs_py</exec_depend>
+  <exec_depend>hsv_controller</exec_depend>
   <exec_depend>hsv_bag</exec_depend>
   <exec_depend>hsv_bringup</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -13,7 +13,7 @@ setup(
     ],
     install_requires=[
         'setuptools', 'numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'hsv_msgs_py', 'hsv_bag',
-        'hsv_bringup', 'distributed',
+        'hsv_controller', 'hsv_bringup', 'distributed',
     ],
     extras_require={'test': ['pytest', 'hsv_testing']},
     zip_safe=False,
@@ -28,5 +28,6 @@ setup(
         'hsv-compare = hsv_studies.compare:cli',
         'hsv-reproduce = hsv_studies.reproduce:cli',
         'hsv-campaign = hsv_studies.campaign:cli',
+        'hsv-tune = hsv_studies.tune:cli',
     ]},
 )

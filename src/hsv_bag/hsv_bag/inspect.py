@@ -6,7 +6,9 @@
                                              then the storage detail, the integrity check
                                              (every CRC), each topic's QoS, and the run info
                                              and scenario from ``custom_data``
-``hsv-inspect BAG --echo TOPIC [--limit N]`` messages as YAML, one document per message
+``hsv-inspect BAG --echo TOPIC [--limit N]`` messages as YAML, one document per message (a
+                                             named vector's values by name after it, the
+                                             controller's internals with their units)
 ``hsv-inspect BAG --csv TOPIC [--out FILE]`` a topic as CSV (``time_s`` first; stdout without
                                              ``--out``)
 
@@ -20,7 +22,9 @@ fails its checks part way. ROS-free.
 CSV columns
 -----------
 * named vectors (``hsv/true_state``, ``hsv/eso/estimate``, ``hsv/controller/internals``):
-  one column per name, e.g. ``speed_mps``, ``f_hat_radps2`` (units in the names);
+  one column per name, e.g. ``speed_mps``, ``f_hat_radps2`` (units in the names; a law's
+  internals are the names it declares, their units are in the run info's ``internals`` and on
+  the summary's ``Internals`` line);
 * other JointStates (``hsv/measured``, ``hsv/fin_cmd``): ``<joint>.position``,
   ``<joint>.velocity``, ``<joint>.effort`` for the arrays the message fills, e.g.
   ``pitch.position, pitch.velocity, elevator.position, elevator.velocity``;
@@ -43,7 +47,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from hsv_bag.messages import echo, format_ns, topic_or_error, write_csv
+from hsv_bag.messages import echo, format_ns, internals_units, topic_or_error, write_csv
 from hsv_bag.rosbag2 import (
     METADATA_NAME,
     Bag,
@@ -271,6 +275,10 @@ def format_info(bag: Bag | Db3Bag) -> str:
               f'Storage:           {s.storage}, {s.storage_detail}',
               f'Integrity:         {s.integrity}',
               'Times:             log times of the simulated clock (a run starts at 0)']
+    units = internals_units(s.custom_data)
+    if units:
+        lines.append(f'Internals:         {T.INTERNALS.name}: '
+                     + ', '.join(f'{n} [{u}]' for n, u in units.items()))
     width = max([len(t[0]) for t in s.topics] + [1])
     for i, (name, *_rest) in enumerate(s.topics):
         q = (s.qos.get(name) or [{}])[0] or {}

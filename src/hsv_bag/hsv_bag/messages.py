@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Mapping
 from typing import Any, TextIO
 
 import yaml
@@ -16,7 +17,7 @@ from hsv_msgs_py import topics as T
 from hsv_msgs_py.codecs import decode_joint_state, decode_pitch_trajectory, stamp_of
 
 __all__ = ['NAMED_VECTOR_TOPICS', 'format_ns', 'match_topic', 'message_fields', 'format_message',
-           'csv_row', 'write_csv', 'echo', 'topic_or_error']
+           'csv_row', 'write_csv', 'echo', 'topic_or_error', 'internals_units']
 
 # JointStates whose ``name`` entries are field names with units (``position`` the values).
 NAMED_VECTOR_TOPICS = (T.TRUE_STATE.name, T.ESTIMATE.name, T.INTERNALS.name)
@@ -73,9 +74,23 @@ def _decoded(bag: Bag, topic: str, raw: bytes) -> dict[str, Any]:
         raise BagError(f'bag {bag.path}: malformed {topic} message: {exc}') from None
 
 
-def format_message(topic: str, index: int, bag_ns: int, fields: dict[str, Any]) -> str:
+def internals_units(custom_data: Mapping[str, str]) -> dict[str, str]:
+    """The unit of each field of ``hsv/controller/internals``, as the run info records it (the
+    law's declared (name, unit) pairs); {} when it records none (an external controller node,
+    or a bag written before units were recorded)."""
+    from hsv_bag.runbag import RUN_KEY
+    try:
+        info = yaml.safe_load(custom_data.get(RUN_KEY, '') or '')
+    except yaml.YAMLError:
+        return {}
+    units = info.get('internals') if isinstance(info, dict) else None
+    return {str(k): str(v) for k, v in units.items()} if isinstance(units, dict) else {}
+
+
+def format_message(topic: str, index: int, bag_ns: int, fields: dict[str, Any],
+                   units: Mapping[str, str] | None = None) -> str:
     """One YAML document: a comment line with topic, index and stamp, the fields, and for a
-    JointState its values by name (as comments)."""
+    JointState its values by name (as comments, with the unit of each name in ``units``)."""
     stamp = (fields.get('header') or {}).get('stamp') or fields.get('clock')
     t_ns = stamp['sec'] * T.NS_PER_S + stamp['nanosec'] if stamp else bag_ns
     head = f'--- # {topic} #{index}  stamp {format_ns(t_ns)} s'
@@ -95,7 +110,8 @@ def format_message(topic: str, index: int, bag_ns: int, fields: dict[str, Any]) 
                 vals = repr(float(arrays[0][1][i]))
             else:
                 vals = ', '.join(f'{a} {float(v[i])!r}' for a, v in arrays)
-            lines.append(f'#   {n:<{width}}  {vals}')
+            unit = (units or {}).get(n)
+            lines.append(f'#   {n:<{width}}  {vals}' + (f'  [{unit}]' if unit else ''))
     return '\n'.join(lines)
 
 
@@ -148,12 +164,15 @@ def write_csv(bag: Bag, topic: str, out: TextIO) -> int:
 
 def echo(bag: Bag, topic: str, limit: int | None, out: TextIO) -> int:
     """Print the messages as YAML; everything printed is checked (a corrupt chunk before the
-    limit is an error, not a partial listing)."""
+    limit is an error, not a partial listing). The controller's internals are shown with
+    their units (:func:`internals_units`)."""
+    contract = T.contract_topic(topic)
+    units = internals_units(bag.custom_data) if contract is T.INTERNALS else {}
     docs = []
     for i, (_topic, bag_ns, raw) in enumerate(bag.iter_raw([topic])):
         if limit is not None and i >= limit:
             break
-        docs.append(format_message(topic, i, bag_ns, _decoded(bag, topic, raw)))
+        docs.append(format_message(topic, i, bag_ns, _decoded(bag, topic, raw), units))
     if docs:
         print('\n'.join(docs), file=out)
     return len(docs)

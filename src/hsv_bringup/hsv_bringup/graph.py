@@ -41,6 +41,7 @@ from hsv_msgs_py.status import EXIT_INTERRUPTED
 # The process main of each role (every module has ``main(args)``).
 NODE_MODULES = {T.RECORDER_ROLE: 'hsv_bringup.recorder', T.REFERENCE_ROLE: 'hsv_reference.node',
                 T.ESO_ROLE: 'hsv_eso.node', T.CONTROLLER_ROLE: 'hsv_controller.node',
+                T.STANDBY_ROLE: 'hsv_controller.node',
                 T.PLANT_ROLE: 'hsv_plant.node'}
 
 
@@ -139,9 +140,10 @@ def warm_kernels(nodes: dict[str, Any]) -> None:
     eso.on_sample(0, s.pitch_rad, 0.0, s.fin_applied_rad, s.dynamic_pressure_pa)
     e = eso.on_sample(plant.period_ns, s.pitch_rad, 0.0, s.fin_applied_rad,
                       s.dynamic_pressure_pa)
-    if 'controller' in nodes:
-        ControllerCore(nodes['controller']).on_sample(0, s.pitch_rad, 0.0, 0.0, s.pitch_rad,
-                                                      0.0, *e)
+    for role in (T.CONTROLLER_ROLE, T.STANDBY_ROLE):
+        if role in nodes:
+            ControllerCore(nodes[role]).on_sample(0, s.pitch_rad, 0.0, 0.0, s.pitch_rad, 0.0,
+                                                  *e)
     validity_mask(0.0, 15.0, 33528.0, (-1.0, 1.0, 12.0, 17.0, 28e3, 42e3))
 
 

@@ -4,10 +4,12 @@ batch of runs over all cores (:func:`run_batch`), on the same kernels the nodes 
 Per sample k, in the loop's causal order (the node graph does exactly this, one process per
 box): the plant's sample at t_k (:func:`hsv_plant.kernels.plant_sample`), the reference of t_k,
 the ESO step with the fin applied over [t_k−1, t_k] and the b0 of that interval, the control
-law (backstepping eqs. 21-26 or ADRC eq. 36), the metrics, and the plant's integration to
-t_k+1 with the command held (:func:`hsv_plant.kernels.plant_step`). One time base: sample k's
-time is t_k = seconds(k T_ns) (:func:`hsv_msgs_py.kernels.seconds`, the contract's
-``topics.seconds`` compiled) in the plant kernels, the reference, b0, the laws and the metrics,
+law (any law of :mod:`hsv_controller.law`: its kernel sits in a slot typed
+``FunctionType(STEP_SIGNATURE)``, so this loop is compiled once for every law), the metrics,
+and the plant's integration to t_k+1 with the command held
+(:func:`hsv_plant.kernels.plant_step`). One time base: sample k's time is
+t_k = seconds(k T_ns) (:func:`hsv_msgs_py.kernels.seconds`, the contract's ``topics.seconds``
+compiled) in the plant kernels, the reference, b0, the laws and the metrics,
 exactly as every node computes it from the stamp.
 
 :func:`compile_loop` (Python) turns node configurations into :class:`LoopParams`; a full trace
@@ -30,8 +32,7 @@ from hsv_bringup.metrics import (
     metrics_init,
     true_lumped_disturbance,
 )
-from hsv_controller import kernels as CK
-from hsv_controller.kernels import AdrcParams, BacksteppingParams, BacksteppingState
+from hsv_controller.law import LawInputs
 from hsv_eso import kernels as EK
 from hsv_eso.kernels import EsoGains, EsoState
 from hsv_msgs_py import topics as T
@@ -40,12 +41,11 @@ from hsv_plant import kernels as PK
 from hsv_plant.kernels import PlantParams, PlantState
 from hsv_reference.kernels import ReferenceParams, reference_sample
 
-LAW_BACKSTEPPING = 0
-LAW_ADRC = 1
-
-# Status of a run (0 = ok): the plant's status bits, or the observer's shifted by 8.
+# Status of a run (0 = ok): the plant's status bits, or the observer's shifted by 8, or the
+# law's non-finite command.
 STATUS_OK = 0
 ESO_STATUS_SHIFT = 8
+STATUS_LAW_NONFINITE = 1 << 16
 
 # Trace columns (one row per sample), in the order of the bag messages' payloads.
 MEASURED_COLUMNS = ('pitch_measured_rad', 'fin_applied_rad', 'pitch_rate_measured_radps',
@@ -53,19 +53,22 @@ MEASURED_COLUMNS = ('pitch_measured_rad', 'fin_applied_rad', 'pitch_rate_measure
 TRUE_STATE_COLUMNS = T.TRUE_STATE_FIELDS                   # the named vector's order
 REFERENCE_COLUMNS = ('phi_r_rad', 'phi_r_dot_radps', 'phi_r_ddot_radps2')
 ESTIMATE_COLUMNS = T.ESTIMATE_FIELDS
-N_INTERNALS = 10
 TR_MEASURED = 0
 TR_TRUE = TR_MEASURED + len(MEASURED_COLUMNS)
 TR_REFERENCE = TR_TRUE + len(TRUE_STATE_COLUMNS)
 TR_ESTIMATE = TR_REFERENCE + len(REFERENCE_COLUMNS)
 TR_FIN_CMD = TR_ESTIMATE + len(ESTIMATE_COLUMNS)
 TR_INTERNALS = TR_FIN_CMD + 1
-N_TRACE = TR_INTERNALS + N_INTERNALS
-TRACE_COLUMNS = (tuple(f'measured.{c}' for c in MEASURED_COLUMNS)
-                 + tuple(f'true.{c}' for c in TRUE_STATE_COLUMNS)
-                 + tuple(f'reference.{c}' for c in REFERENCE_COLUMNS)
-                 + tuple(f'estimate.{c}' for c in ESTIMATE_COLUMNS) + ('fin_cmd_rad',)
-                 + tuple(f'internals.{i}' for i in range(N_INTERNALS)))
+N_TRACE = TR_INTERNALS         # the columns before the law's internals (one per internal)
+
+
+def trace_columns(internals: tuple[str, ...]) -> tuple[str, ...]:
+    """The trace's columns for a law with these internals."""
+    return (tuple(f'measured.{c}' for c in MEASURED_COLUMNS)
+            + tuple(f'true.{c}' for c in TRUE_STATE_COLUMNS)
+            + tuple(f'reference.{c}' for c in REFERENCE_COLUMNS)
+            + tuple(f'estimate.{c}' for c in ESTIMATE_COLUMNS) + ('fin_cmd_rad',)
+            + tuple(f'internals.{n}' for n in internals))
 
 
 class LoopParams(NamedTuple):
@@ -79,11 +82,16 @@ class LoopParams(NamedTuple):
     x1_hat0_rad: float
     x2_hat0_radps: float
     f_hat0_radps2: float
-    law: int                      # LAW_BACKSTEPPING, LAW_ADRC
-    backstepping: BacksteppingParams
-    backstepping_init: BacksteppingState
-    adrc: AdrcParams
-    estimated_feedback: bool      # x1, x2 of the laws: ESO's x̂1, x̂2 (else measured)
+    law: object                   # LawSlot: the law's kernel, FunctionType(STEP_SIGNATURE)
+    law_params: np.ndarray        # the law's parameter array
+    law_state0: np.ndarray        # the law's initial state (copied per run)
+    n_internals: int              # trace columns of the law's internals (both laws' with
+                                  # hand-overs: the first law's, then the standby's)
+    standby: object               # hand-overs: the other law (LawSlot), on standby at t = 0
+    standby_params: np.ndarray
+    standby_state0: np.ndarray
+    n_standby_internals: int      # 0: no hand-over (the standby is never called)
+    switch_steps: np.ndarray      # int64 samples at which the flying law changes (increasing)
     initial: PlantState
     final_step: int
     sample_time_ns: int
@@ -92,19 +100,48 @@ class LoopParams(NamedTuple):
 
 
 class LoopState(NamedTuple):
+    """What a sample hands to the next (plain numbers only: rebuilt every sample, so it holds
+    no array, whose reference counting would cost every step)."""
+
     next_k: int                   # the next sample to compute (final_step + 1: done)
     plant: PlantState
     eso: EsoState
     b0_prev: float                # b0 of the interval [t_k−1, t_k]
-    backstepping: BacksteppingState
     acc: MetricsAcc
+
+
+class LawWork(NamedTuple):
+    """The laws' arrays of one run, updated in place by their kernels."""
+
+    law_state: np.ndarray         # the law's state
+    internals: np.ndarray         # the law's internals of the last sample (written by it)
+    standby_state: np.ndarray     # the same for the other law of the hand-overs
+    standby_internals: np.ndarray
 
 
 @njit
 def loop_init(lp):
     """The loop before sample 0."""
     eso = EsoState(0.0, 0.0, 0.0, 0.0, 0.0, 0)
-    return LoopState(0, lp.initial, eso, 0.0, lp.backstepping_init, metrics_init())
+    return LoopState(0, lp.initial, eso, 0.0, metrics_init())
+
+
+@njit
+def law_work(lp):
+    """Fresh law arrays of a run: copies of the initial states, zeroed internals."""
+    n_first = lp.n_internals - lp.n_standby_internals
+    return LawWork(lp.law_state0.copy(), np.zeros(n_first), lp.standby_state0.copy(),
+                   np.zeros(lp.n_standby_internals))
+
+
+@njit(inline='always')
+def first_law_flies(lp, k):
+    """True when the run's own law flies sample k (it alternates at each switch step)."""
+    n = 0
+    for j in range(lp.switch_steps.shape[0]):
+        if lp.switch_steps[j] <= k:
+            n += 1
+    return n % 2 == 0
 
 
 # -- the trace row of a sample: one writer per topic, each in its message's payload order ---
@@ -130,29 +167,7 @@ def _true_state_row(s):
 
 
 @njit(inline='always')
-def _backstepping_row(out, bs, b0):
-    """``hsv/controller/internals`` of backstepping (``BACKSTEPPING_FIELDS``; the adaptive
-    estimates before this sample's update)."""
-    return (out.e1_rad, out.e2_radps, out.chi1_radps, out.chi1_dot_radps2, bs.eta_hat,
-            bs.gamma_hat, out.adaptive_rad, out.linear_rad, b0, out.fin_cmd_rad)
-
-
-@njit(inline='always')
-def _adrc_row(out, b0):
-    """``hsv/controller/internals`` of ADRC (``ADRC_FIELDS``)."""
-    return out.e_rad, out.e_dot_radps, out.kp_ps2, out.kd_ps, b0, out.fin_cmd_rad
-
-
-@njit(inline='always')
-def _put_internals(row, values):
-    """A law's internals, the columns it does not have NaN."""
-    _put(row, TR_INTERNALS, values)
-    for j in range(len(values), N_INTERNALS):
-        row[TR_INTERNALS + j] = np.nan
-
-
-@njit(inline='always')
-def loop_step(lp, ls, trace, env, env_every):
+def loop_step(lp, ls, work, trace, env, env_every):
     """Sample ``ls.next_k`` of the loop; returns (new state, status). Writes the sample's row
     of ``trace`` (if it has rows) and folds |e| into ``env`` (if it has windows)."""
     k = ls.next_k
@@ -174,24 +189,19 @@ def loop_step(lp, ls, trace, env, env_every):
                                ls.b0_prev)
         if est != EK.STATUS_OK:
             return ls, est << ESO_STATUS_SHIFT
-    if lp.estimated_feedback:
-        x1, x2 = eso.x1_hat_rad, eso.x2_hat_radps
-    else:
-        x1, x2 = s.pitch_measured_rad, s.pitch_rate_measured_radps
-    bs = ls.backstepping
-    rows = trace.shape[0] > 0
-    if lp.law == LAW_BACKSTEPPING:
-        out = CK.backstepping_command(lp.backstepping, bs, phi_r, phi_r_dot, phi_r_ddot, x1, x2,
-                                      eso.f_hat_radps2, b0)
-        fin = out.fin_cmd_rad
-        if rows:
-            _put_internals(trace[k], _backstepping_row(out, bs, b0))
-        bs = CK.backstepping_update(lp.backstepping, bs, out)
-    else:
-        out = CK.adrc_command(lp.adrc, t_stamp, phi_r, phi_r_dot, x1, x2, eso.f_hat_radps2, b0)
-        fin = out.fin_cmd_rad
-        if rows:
-            _put_internals(trace[k], _adrc_row(out, b0))
+    u = LawInputs(t_stamp, phi_r, phi_r_dot, phi_r_ddot, s.pitch_measured_rad,
+                  s.pitch_rate_measured_radps, eso.x1_hat_rad, eso.x2_hat_radps, eso.f_hat_radps2,
+                  b0, seconds(lp.sample_time_ns))
+    fin = lp.law(lp.law_params, work.law_state, u, work.internals)
+    first = True
+    if lp.n_standby_internals > 0:           # hand-overs: both laws run, one of them flies
+        fin_standby = lp.standby(lp.standby_params, work.standby_state, u,
+                                 work.standby_internals)
+        first = first_law_flies(lp, k)
+        if not first:
+            fin = fin_standby
+    if not np.isfinite(fin):
+        return ls, STATUS_LAW_NONFINITE
     acc = metrics_accumulate(ls.acc, t_stamp, phi_r, s.pitch_rad, s.fin_applied_rad,
                              eso.f_hat_radps2,
                              true_lumped_disturbance(s.pitch_accel_radps2, s.fin_applied_rad, b0),
@@ -201,8 +211,13 @@ def loop_step(lp, ls, trace, env, env_every):
         e = abs(phi_r - s.pitch_rad) * DEG_PER_RAD
         if e > env[w] or np.isnan(e):
             env[w] = e
-    if rows:
+    if trace.shape[0] > 0:                    # (its width is checked by run_loop)
         r = trace[k]
+        n_first = work.internals.shape[0]
+        for j in range(n_first):              # the law on standby's columns are NaN
+            r[TR_INTERNALS + j] = work.internals[j] if first else np.nan
+        for j in range(lp.n_standby_internals):
+            r[TR_INTERNALS + n_first + j] = np.nan if first else work.standby_internals[j]
         _put(r, TR_MEASURED, _measured_row(s))
         _put(r, TR_TRUE, _true_state_row(s))
         _put(r, TR_REFERENCE, (phi_r, phi_r_dot, phi_r_ddot))
@@ -212,18 +227,27 @@ def loop_step(lp, ls, trace, env, env_every):
     if k < lp.final_step:
         plant, status = PK.plant_step(lp.plant, plant, fin)
         if status != PK.STATUS_OK:
-            return LoopState(k + 1, ls.plant, eso, b0, bs, acc), status
-    return LoopState(k + 1, plant, eso, b0, bs, acc), STATUS_OK
+            return LoopState(k + 1, ls.plant, eso, b0, acc), status
+    return LoopState(k + 1, plant, eso, b0, acc), STATUS_OK
+
+
+def new_trace(lp: LoopParams, rows: int | None = None) -> np.ndarray:
+    """A zeroed trace for ``lp``'s law: ``rows`` (default the run's samples) by
+    ``N_TRACE + n_internals`` (a narrower array is refused by the loop)."""
+    return np.zeros((lp.final_step + 1 if rows is None else rows, N_TRACE + lp.n_internals))
 
 
 @njit
-def run_loop(lp, ls, k_stop, trace, env, env_every):
-    """Samples ``ls.next_k`` .. min(k_stop, final_step) of the run; (state, status). On a
-    non-zero status the state's ``next_k`` is the sample that failed (its row is not
-    complete) or the one after the sample whose plant step failed."""
+def run_loop(lp, ls, work, k_stop, trace, env, env_every):
+    """Samples ``ls.next_k`` .. min(k_stop, final_step) of the run with the law arrays
+    ``work`` (:func:`law_work`); (state, status). On a non-zero status the state's ``next_k``
+    is the sample that failed (its row is not complete) or the one after the sample whose
+    plant step failed."""
+    if trace.shape[0] > 0 and trace.shape[1] != N_TRACE + lp.n_internals:
+        raise ValueError('the trace has the wrong number of columns (use new_trace)')
     last = min(k_stop, lp.final_step)
     while ls.next_k <= last:
-        new, status = loop_step(lp, ls, trace, env, env_every)
+        new, status = loop_step(lp, ls, work, trace, env, env_every)
         if status != STATUS_OK:
             return new, status
         ls = new
@@ -262,7 +286,8 @@ def run_batch(lps, env_every, n_windows):
     no_trace = np.zeros((0, N_TRACE))
     for i in numba_prange(n):
         lp = lps[np.int64(i)]   # prange counts in uint64; typed lists index in int64
-        ls, st = run_loop(lp, loop_init(lp), lp.final_step, no_trace, env[i], env_every)
+        ls, st = run_loop(lp, loop_init(lp), law_work(lp), lp.final_step, no_trace, env[i],
+                          env_every)
         _acc_row(ls.acc, accs[i])
         status[i] = st
         done[i] = ls.next_k
@@ -298,19 +323,20 @@ def batch_list(lps):
 # Python: configuration -> LoopParams
 
 
-def compile_loop(plant_cfg, reference_cfg, eso_cfg, controller_cfg) -> LoopParams:
+def compile_run(cfgs) -> LoopParams:
+    """:class:`LoopParams` of a run's :class:`~hsv_bringup.scenario.NodeConfigs`."""
+    return compile_loop(cfgs.plant, cfgs.reference, cfgs.eso, cfgs.controller, cfgs.standby)
+
+
+def compile_loop(plant_cfg, reference_cfg, eso_cfg, controller_cfg,
+                 standby_cfg=None) -> LoopParams:
     """:class:`LoopParams` of one run from the nodes' configurations (the same ones the node
     graph gets as ROS parameters, the plant's initial state included), so both run the same
-    numbers."""
-    from hsv_controller.adrc import compile_adrc, load_adrc_gains
-    from hsv_controller.backstepping import (
-        BacksteppingConfig,
-        backstepping_init,
-        compile_backstepping,
-    )
+    numbers. ``standby_cfg``: the other law's controller of a run with hand-overs."""
+    from hsv_controller.core import law_of, switch_step
+    from hsv_controller.registry import law_slot
     from hsv_eso.eso import eso_gains, init_code
     from hsv_msgs_py.b0 import compile_b0
-    from hsv_msgs_py.kernels import as_float_array
     from hsv_plant.dynamics import compile_plant
     from hsv_plant.simulator import initial_plant_state, predraw_noise
     from hsv_plant.vehicle import FIT_BOX
@@ -321,15 +347,19 @@ def compile_loop(plant_cfg, reference_cfg, eso_cfg, controller_cfg) -> LoopParam
     final = T.final_step(plant_cfg.duration_s, period_ns)
     plant = compile_plant(plant_cfg.plant, dt)
     initial = initial_plant_state(plant_cfg.plant, plant_cfg.initial)
-    bs_cfg = (controller_cfg.backstepping if controller_cfg.law == 'backstepping'
-              else BacksteppingConfig())
-    if controller_cfg.law == 'adrc':
-        adrc = compile_adrc(controller_cfg.adrc.form, load_adrc_gains(controller_cfg.adrc))
-        feedback = controller_cfg.adrc.feedback
+    law, law_cfg = law_of(controller_cfg)
+    law_params, law_state0 = law.arrays(law_cfg, dt)
+    if standby_cfg is None:                  # never called: any well-typed slot will do
+        standby, standby_params, standby_state0, n_standby = law_slot(controller_cfg.law), \
+            np.zeros(0), np.zeros(0), 0
+        switch_steps = np.zeros(0, dtype=np.int64)
     else:
-        adrc = AdrcParams(CK.ADRC_STANDARD, as_float_array([0.0]), as_float_array([1.0]),
-                          as_float_array([1.0]))
-        feedback = bs_cfg.feedback
+        other, other_cfg = law_of(standby_cfg)
+        standby = law_slot(standby_cfg.law)
+        standby_params, standby_state0 = other.arrays(other_cfg, dt)
+        n_standby = len(other.internals)
+        switch_steps = np.array([switch_step(t, period_ns) for t in controller_cfg.switch_at_s],
+                                dtype=np.int64)
     noise = predraw_noise(plant_cfg.plant, final + 1) if (
         plant_cfg.plant.pitch_noise_std_deg > 0 or plant_cfg.plant.rate_noise_std_degps > 0
     ) else np.zeros((0, 2))
@@ -339,8 +369,9 @@ def compile_loop(plant_cfg, reference_cfg, eso_cfg, controller_cfg) -> LoopParam
         reference=make_profile(reference_cfg.reference, reference_cfg.initial_pitch_rad).params,
         eso=eso_gains(eso_cfg.eso, dt), eso_init_mode=init_code(eso_cfg.eso), x1_hat0_rad=x1,
         x2_hat0_radps=x2, f_hat0_radps2=x3,
-        law=LAW_BACKSTEPPING if controller_cfg.law == 'backstepping' else LAW_ADRC,
-        backstepping=compile_backstepping(bs_cfg, dt),
-        backstepping_init=backstepping_init(bs_cfg), adrc=adrc,
-        estimated_feedback=feedback == 'estimated', initial=initial, final_step=int(final),
+        law=law_slot(controller_cfg.law), law_params=law_params, law_state0=law_state0,
+        n_internals=len(law.internals) + n_standby, standby=standby,
+        standby_params=standby_params, standby_state0=standby_state0,
+        n_standby_internals=n_standby, switch_steps=switch_steps, initial=initial,
+        final_step=int(final),
         sample_time_ns=int(period_ns), noise=noise, box=tuple(float(v) for v in FIT_BOX))

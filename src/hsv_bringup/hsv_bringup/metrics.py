@@ -134,8 +134,12 @@ def metrics_accumulate(acc, t_s, phi_r_rad, pitch_rad, fin_applied_rad, f_hat, f
 
 @njit
 def metrics_values(acc, dt_s):
-    """(rms, max, IAE, ISE, ITAE, energy, TV, sat duty, f̂ error RMS) of the accumulated run."""
+    """(rms, max, IAE, ISE, ITAE, energy, TV, sat duty, f̂ error RMS) of the accumulated run
+    (NaN for a run without a complete sample, e.g. a law that failed at t = 0)."""
     n = acc.n
+    if n == 0:
+        nan = math.nan
+        return nan, nan, nan, nan, nan, nan, nan, nan, nan
     return (math.sqrt(acc.sum_e2_deg2 / n), acc.max_abs_e_deg, acc.sum_abs_e_deg * dt_s,
             acc.sum_e2_deg2 * dt_s, acc.sum_t_abs_e_deg_s * dt_s, acc.sum_fin2_deg2 * dt_s,
             acc.tv_deg, acc.saturated / n, math.sqrt(acc.sum_ferr2 / n))

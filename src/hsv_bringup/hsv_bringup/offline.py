@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import sys
 import time
@@ -25,7 +26,8 @@ from hsv_bag.runbag import PARAMS_KEY, RUN_KEY, SCENARIO_KEY, EncodedRows, RunBa
 from hsv_bringup import loop as L
 from hsv_bringup.metrics import Metrics, metrics_from_acc
 from hsv_bringup.scenario import Scenario, loop_nodes, node_configs, parameters_yaml, run_info
-from hsv_controller.core import INTERNALS_FIELDS, LAWS, describe_law
+from hsv_controller.core import describe_law, internals_fields
+from hsv_controller.registry import get_law
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import ConfigError
 from hsv_msgs_py.status import (
@@ -57,14 +59,18 @@ class OfflineRun:
     trace: np.ndarray                # (samples, N_TRACE) the loop's values, columns TRACE_COLUMNS
     metrics: Metrics
     failure: str | None              # why the run stopped early, or None
+    internals: tuple[str, ...] = ()  # the internals' names (columns after L.N_TRACE)
 
     @property
     def samples(self) -> int:
         return len(self.t_ns)
 
 
-def _loop_failure(status: int, t_last_s: float) -> str:
+def _loop_failure(status: int, t_last_s: float, law: str = '', t_fail_s: float = 0.0) -> str:
     """One line: where the loop stopped (after its last complete sample) and why."""
+    if status == L.STATUS_LAW_NONFINITE:
+        return (f'the loop stopped after t = {t_last_s:.2f} s: law {law} returned a non-finite '
+                f'fin command at t = {t_fail_s:.2f} s')
     if status >> L.ESO_STATUS_SHIFT:
         return f'the loop stopped after t = {t_last_s:.2f} s: eso: a non-finite input'
     return f'the loop stopped after t = {t_last_s:.2f} s: ' + status_message(status, 'state')
@@ -73,17 +79,16 @@ def _loop_failure(status: int, t_last_s: float) -> str:
 def run_trace(scenario: Scenario, controller: str,
               progress: Callable[[float], None] | None = None) -> OfflineRun:
     """The compiled closed loop over the whole scenario; returns its trace and metrics."""
-    if controller not in LAWS:
-        raise ConfigError(f'controller {controller!r} is not allowed offline: allowed '
-                          + ', '.join(LAWS))
+    get_law(controller)                       # LawError: an unknown law, 'none' included
     cfgs = node_configs(scenario, controller)
-    lp = L.compile_loop(cfgs.plant, cfgs.reference, cfgs.eso, cfgs.controller)
-    trace = np.zeros((lp.final_step + 1, L.N_TRACE))
+    lp = L.compile_run(cfgs)
+    trace = L.new_trace(lp)
     no_env = np.zeros(0)
-    ls = L.loop_init(lp)
+    ls, work = L.loop_init(lp), L.law_work(lp)
     status = L.STATUS_OK
     while ls.next_k <= lp.final_step:
-        ls, status = L.run_loop(lp, ls, ls.next_k + SEGMENT_SAMPLES - 1, trace, no_env, 1)
+        ls, status = L.run_loop(lp, ls, work, ls.next_k + SEGMENT_SAMPLES - 1, trace, no_env,
+                                1)
         if status != L.STATUS_OK:
             break
         if progress is not None:
@@ -91,18 +96,20 @@ def run_trace(scenario: Scenario, controller: str,
     done = ls.acc.n                  # samples whose row is complete
     t_ns = np.arange(done, dtype=np.int64) * lp.sample_time_ns
     failure = None if status == L.STATUS_OK else _loop_failure(status, T.seconds(
-        max(done - 1, 0) * lp.sample_time_ns))
+        max(done - 1, 0) * lp.sample_time_ns), get_law(controller).name,
+        T.seconds(done * lp.sample_time_ns))
     law = describe_law(cfgs.controller)
     info = run_info(scenario, controller, 'offline', law, cfgs.initial_pitch_rad)
     metrics = metrics_from_acc(ls.acc, T.seconds(lp.sample_time_ns), failure is not None)
-    return OfflineRun(scenario, controller, law, info, t_ns, trace[:done], metrics, failure)
+    return OfflineRun(scenario, controller, law, info, t_ns, trace[:done], metrics, failure,
+                      internals_fields(cfgs.controller))
 
 
 def bag_messages(run: OfflineRun) -> list[tuple[str, EncodedRows]]:
     """Every sample's serialized messages, per topic in the contract's order (encoded block
     by block as the bag writer asks for them)."""
     t, tr = run.t_ns, run.trace
-    fields = INTERNALS_FIELDS[run.controller]
+    fields = run.internals
     cols = {T.MEASURED.name: (L.TR_MEASURED, len(L.MEASURED_COLUMNS), T.MEASURED_CODEC),
             T.TRUE_STATE.name: (L.TR_TRUE, len(L.TRUE_STATE_COLUMNS), T.TRUE_STATE_CODEC),
             T.REFERENCE.name: (L.TR_REFERENCE, 3, T.REFERENCE_CODEC),
@@ -144,7 +151,7 @@ def run_data(run: OfflineRun) -> RunData:
         return {n: tr[:, first + i] for i, n in enumerate(names)}
 
     meas = tr[:, L.TR_MEASURED:L.TR_MEASURED + 4]
-    fields = INTERNALS_FIELDS[run.controller]
+    fields = run.internals
     n = run.samples
     counts = {t.name: n for t in T.RECORDED}
     counts['sample_time_ns'] = int(run.t_ns[1] - run.t_ns[0]) if n > 1 else 0
@@ -186,12 +193,17 @@ def write_run_dir(run: OfflineRun, run_dir: Path) -> str:
 
 def build_parser(prog: str) -> argparse.ArgumentParser:
     ap = ArgumentParser(prog=prog, description=__doc__.split('\n\n')[0])
-    ap.add_argument('--controller', default='backstepping', help='backstepping | adrc')
+    ap.add_argument('--controller', default='backstepping', metavar='LAW',
+                    help='a registered law (backstepping, adrc, sliding_mode, an installed '
+                         "package's) or module.path:NAME")
     ap.add_argument('--scenario', default='nominal', help='shipped name or path to a YAML file')
     ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                     help='override a scenario value, e.g. plant.mass_scale=1.2 (repeatable)')
     ap.add_argument('--duration', type=float, default=None, metavar='S',
                     help='simulated seconds (overrides duration_s)')
+    ap.add_argument('--switch', action='append', default=[], metavar='T:LAW',
+                    help='hand the loop to LAW at the first sample at or after T s (repeatable; '
+                         'the scenario key controller.switch)')
     ap.add_argument('--out', default=None, metavar='DIR', help='run directory (new)')
     ap.add_argument('--quiet', action='store_true', help='print only the results')
     return ap
@@ -199,7 +211,25 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
 
 def overrides(args: argparse.Namespace) -> list[str]:
     extra = [] if args.duration is None else [f'duration_s={args.duration!r}']
+    if args.switch:
+        extra.append('controller.switch=' + json.dumps(switch_events(args.switch)))
     return list(args.set) + extra
+
+
+def switch_events(values: list[str]) -> list[dict]:
+    """``--switch T:LAW`` values as ``controller.switch`` entries (ConfigError: one line)."""
+    out = []
+    for text in values:
+        at, sep, law = text.partition(':')
+        try:
+            at_s = float(at)
+        except ValueError:
+            at_s = None
+        if not sep or not law or at_s is None:
+            raise ConfigError(f'--switch {text!r} is not allowed: allowed T:LAW, e.g. 60:adrc '
+                              '(time in seconds, then the law)')
+        out.append({'at_s': at_s, 'to': law})
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -208,10 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser('hsv-simulate').parse_args(argv)
     try:
         from hsv_bringup.scenario import load_scenario
+        get_law(args.controller)          # first: a module.path:NAME law's section is then known
         scenario = load_scenario(args.scenario, overrides(args))
-        if args.controller not in LAWS:
-            raise ConfigError(f'--controller {args.controller!r} is not allowed offline: '
-                              'allowed ' + ', '.join(LAWS))
         node_configs(scenario, args.controller)          # every derived value checked first
         run_dir = prepare_run_dir(args.out, scenario.name, args.controller, 'offline')
     except (ConfigError, RunDirError, ValueError, OSError) as exc:

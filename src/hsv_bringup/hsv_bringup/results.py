@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from hsv_bag.runbag import RUN_KEY, RunData
@@ -110,6 +111,30 @@ def write_record(run_dir: Path, info: dict, metrics: dict | None,
     (run_dir / 'metrics.json').write_text(json.dumps(record, indent=2, allow_nan=True) + '\n')
 
 
+def hand_over_lines(run: RunData, info: dict) -> list[str]:
+    """One line per hand-over of the run record (``switch``): the law taking over and the fin
+    command's jump across the sample boundary, δ(t_k) − δ(t_k−1), beside the largest
+    sample-to-sample change of the run outside the hand-overs (what a bumpless hand-over
+    stays within)."""
+    events = info.get('switch') or []
+    fin = np.asarray(run.fin_cmd_rad)
+    if not events or len(fin) < 2:
+        return []
+    steps = np.abs(np.diff(fin))
+    ks = [int(e['sample']) for e in events if 0 < int(e['sample']) < len(fin)]
+    normal = np.delete(steps, [k - 1 for k in ks]) if ks else steps
+    typical = float(np.degrees(normal.max())) if normal.size else math.nan
+    out = []
+    for e in events:
+        k = int(e['sample'])
+        if not 0 < k < len(fin):
+            continue
+        jump = math.degrees(fin[k] - fin[k - 1])
+        out.append(f"hand-over  t = {float(e['at_s']):g} s (sample {k}) to {e['to']}: fin jump "
+                   f'{jump:+.4f} deg (largest other step of the run {typical:.4f} deg)')
+    return out
+
+
 def report(run_dir: Path, run: RunData, info: dict, m: Metrics, bag_path: Path,
            timing: dict | None = None) -> str:
     """Metrics of a finished run as text; also writes metrics.json (:func:`write_record`)
@@ -120,6 +145,8 @@ def report(run_dir: Path, run: RunData, info: dict, m: Metrics, bag_path: Path,
             f"controller {info.get('law')}",
             f"source     {info.get('source')}, {m.samples} samples over {m.duration_s:g} s",
             f'bag        {bag_path}']
+    for line in hand_over_lines(run, info):
+        head.append(line)
     if m.outside_fit_box:
         head.append('validity   OUTSIDE the winged-cone fit box: '
                     + '; '.join(m.outside_fit_box) + ' (the model is not trusted there)')

@@ -37,7 +37,7 @@ from hsv_bringup.offline import build_parser, overrides
 from hsv_bringup.recording import LIVE_VIEW_HOST, LIVE_VIEW_PORT
 from hsv_bringup.results import RunDirError, create_run_dir, run_dir_path, write_run_files
 from hsv_bringup.rosenv import DOMAIN_ID_ALLOWED, choose_domain
-from hsv_bringup.scenario import CONTROLLERS, Scenario, load_scenario
+from hsv_bringup.scenario import NO_CONTROLLER, Scenario, load_scenario
 from hsv_msgs_py import stop_signals
 from hsv_msgs_py.config import ConfigError
 from hsv_msgs_py.status import EXIT_INTERRUPTED, command_error, console_entry
@@ -153,9 +153,9 @@ def main(argv: list[str] | None = None) -> int:
     existed = False
     try:
         try:
-            if args.controller not in CONTROLLERS:
-                raise ConfigError(f'--controller {args.controller!r} is not allowed: allowed '
-                                  + ', '.join(CONTROLLERS))
+            if args.controller != NO_CONTROLLER:
+                from hsv_controller.registry import get_law
+                get_law(args.controller)         # LawError (one line) before anything else
             scenario = load_scenario(args.scenario, overrides(args))
             opts = options_of(args, scenario)
             domain = choose_domain(args.domain_id)

@@ -18,14 +18,14 @@ from typing import Any
 
 import yaml
 
-from hsv_controller.adrc import AdrcConfig
-from hsv_controller.backstepping import BacksteppingConfig
-from hsv_controller.core import LAWS, ControllerNodeConfig
+from hsv_controller.core import controller_config
+from hsv_controller.registry import LawSections, get_law
 from hsv_design.initial import InitialCondition, initial_state
 from hsv_design.schedule import DesignConfig, DesignSchedule
 from hsv_design.trim import TrimPoint
 from hsv_eso.core import EsoNodeConfig
 from hsv_eso.eso import EsoConfig
+from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import (
     ConfigError,
     duration_param,
@@ -43,15 +43,7 @@ from hsv_plant.dynamics import PlantConfig
 from hsv_reference.core import ReferenceNodeConfig
 from hsv_reference.profiles import ReferenceConfig, make_profile
 
-CONTROLLERS = LAWS + ('none',)
-
-
-@dataclasses.dataclass(frozen=True)
-class ControllersConfig:
-    """Both laws' settings; which one runs is chosen per run (``--controller``)."""
-
-    backstepping: BacksteppingConfig = param(BacksteppingConfig(), doc='eqs. (21)-(26)')
-    adrc: AdrcConfig = param(AdrcConfig(), doc='eq. (36)')
+NO_CONTROLLER = 'none'     # the user's own controller node flies the run (docs/own-controller.md)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,7 +57,8 @@ class Scenario:
     design: DesignConfig = param(DesignConfig(), doc='design points and b0 source')
     reference: ReferenceConfig = param(ReferenceConfig(), doc='pitch reference')
     eso: EsoConfig = param(EsoConfig(), doc='extended state observer, eq. (15)')
-    controller: ControllersConfig = param(ControllersConfig(), doc='control laws')
+    controller: LawSections = param(LawSections(), doc='control laws: one section per law '
+                                    '(controller.<law>.<parameter>)')
 
     def __post_init__(self) -> None:
         validate(self)
@@ -149,10 +142,11 @@ class NodeConfigs:
     plant: PlantNodeConfig
     reference: ReferenceNodeConfig
     eso: EsoNodeConfig
-    controller: ControllerNodeConfig | None
+    controller: Any | None               # controller_config_class(law) (None: 'none')
     initial_pitch_rad: float
     schedule: DesignSchedule
     trim_point: TrimPoint | None          # the plant's own trim (None: untrimmed start)
+    standby: Any | None = None            # the law on standby of a run with hand-overs
 
 
 def plant_trim(s: Scenario) -> TrimPoint | None:
@@ -176,41 +170,95 @@ def design_schedule(design: DesignConfig, reference: ReferenceConfig,
 
 def node_configs(s: Scenario, controller: str) -> NodeConfigs:
     """Everything the nodes (or the offline runner) need for ``controller`` in scenario ``s``."""
-    if controller not in CONTROLLERS:
-        raise ConfigError(f'controller {controller!r} is not allowed: allowed '
-                          + ', '.join(CONTROLLERS))
+    law = None if controller == NO_CONTROLLER else get_law(controller)   # LawError: one line
+    peer = _hand_over_peer(s, controller)
+    times = tuple(e.at_s for e in s.controller.switch)
+    standby = None if not peer else controller_config(
+        peer, s.sample_rate_hz, s.controller.get(get_law(peer).name), peer=controller,
+        starts_active=False, switch_at_s=times)
+    n_ctrl = 2 if peer else 1
     initial, tp = initial_state(s.plant, s.initial)     # the run's trim, solved once
     phi0 = initial.pitch_rad
     schedule = design_schedule(s.design, s.reference, s.plant.earth)
     b0 = schedule.b0_config()
-    eso = EsoNodeConfig(sample_rate_hz=s.sample_rate_hz, eso=s.eso, b0=b0)
+    eso = EsoNodeConfig(sample_rate_hz=s.sample_rate_hz, eso=s.eso, b0=b0, controllers=n_ctrl)
     # With controller 'none' the user's controller announces the role 'controller' itself.
     plant = PlantNodeConfig(sample_rate_hz=s.sample_rate_hz, duration_s=s.duration_s,
                             initial=initial, plant=s.plant,
                             true_state_subscribers=1 + eso.reads_true_state)  # recorder (+ ESO)
-    ctrl = None if controller == 'none' else ControllerNodeConfig(
-        sample_rate_hz=s.sample_rate_hz, law=controller, backstepping=s.controller.backstepping,
-        adrc=s.controller.adrc)
+    if peer:                                 # the standby controller reads hsv/measured too
+        plant = dataclasses.replace(
+            plant, measured_subscribers=plant.measured_subscribers + 1,
+            wait_for_roles=plant.wait_for_roles + ',' + T.STANDBY_ROLE)
+    ctrl = None if law is None else controller_config(
+        controller, s.sample_rate_hz, s.controller.get(law.name), peer=peer,
+        switch_at_s=times)
     return NodeConfigs(plant=plant,
                        reference=ReferenceNodeConfig(sample_rate_hz=s.sample_rate_hz,
                                                      duration_s=s.duration_s,
                                                      reference=s.reference,
-                                                     initial_pitch_rad=phi0),
+                                                     initial_pitch_rad=phi0,
+                                                     controllers=n_ctrl),
                        eso=eso,
                        controller=ctrl, initial_pitch_rad=phi0, schedule=schedule,
-                       trim_point=tp)
+                       trim_point=tp, standby=standby)
+
+
+def _hand_over_peer(s: Scenario, controller: str) -> str:
+    """The other law of ``controller.switch`` ('' without hand-overs), checked: hand-overs
+    alternate between the run's law and one other law, each inside the run."""
+    events = s.controller.switch
+    if not events:
+        return ''
+    if controller == NO_CONTROLLER:
+        raise ConfigError('controller.switch hands over between built-in laws: it is not '
+                          "allowed with --controller none")
+    names = [get_law(controller).name]
+    for i, e in enumerate(events):
+        to = get_law(e.to).name
+        if to == names[-1]:
+            raise ConfigError(f'controller.switch[{i}].to = {e.to!r}: that law is already '
+                              'flying at that time (hand-overs alternate between two laws)')
+        names.append(to)
+        if e.at_s > s.duration_s:
+            raise ConfigError(f'controller.switch[{i}].at_s = {e.at_s!r} is after the run\'s '
+                              f'end: allowed (0, {s.duration_s:g}] s')
+    if len(set(names)) > 2:
+        raise ConfigError(f'controller.switch: {", ".join(dict.fromkeys(names))}: hand-overs '
+                          'are between two laws (the run\'s and one other)')
+    return next(e.to for e in events)
 
 
 def run_info(s: Scenario, controller: str, source: str, describe: str,
              initial_pitch: float | None = None) -> dict[str, Any]:
-    """The run description stored with every bag (YAML in custom_data)."""
+    """The run description stored with every bag (YAML in custom_data); ``internals``: the
+    unit of each field of the law's ``hsv/controller/internals`` (shown by inspect, compare)."""
     phi0 = initial_pitch if initial_pitch is not None else initial_pitch_rad(s)
-    return {'scenario': s.name, 'controller': controller, 'law': describe, 'source': source,
+    info = {'scenario': s.name, 'controller': controller, 'law': describe, 'source': source,
             'duration_s': s.duration_s, 'sample_rate_hz': s.sample_rate_hz,
             'fin_limit_deg': s.plant.fin_limit_deg,
             'disturbance_amplitude_nm': s.plant.disturbance_amplitude_nm,
             'mass_scale': s.plant.mass_scale, 'inertia_scale': s.plant.inertia_scale,
-            'initial_pitch_deg': math.degrees(phi0)}
+            'initial_pitch_deg': math.degrees(phi0), **hand_overs(s)}
+    if controller != NO_CONTROLLER:
+        law = get_law(controller)
+        if 'switch' in info:                   # both laws' internals, as internals_fields
+            other = get_law(s.controller.switch[0].to)
+            info['internals'] = {f'{x.name}.{n}': u for x in (law, other)
+                                 for n, u in x.internals}
+        else:
+            info['internals'] = dict(law.internals)     # name -> unit
+    return info
+
+
+def hand_overs(s: Scenario) -> dict[str, Any]:
+    """The run record of ``controller.switch``: each hand-over's time, law and sample."""
+    if not s.controller.switch:
+        return {}
+    from hsv_controller.core import switch_step
+    period = T.sample_time_ns(s.sample_rate_hz)
+    return {'switch': [{'at_s': e.at_s, 'to': e.to, 'sample': switch_step(e.at_s, period)}
+                       for e in s.controller.switch]}
 
 
 def parameters_yaml(nodes: dict[str, Any], namespace: str = '/') -> str:
@@ -254,4 +302,6 @@ def loop_nodes(cfgs: NodeConfigs) -> dict[str, Any]:
     nodes: dict[str, Any] = {'reference': cfgs.reference, 'eso': cfgs.eso, 'plant': cfgs.plant}
     if cfgs.controller is not None:
         nodes['controller'] = cfgs.controller
+    if cfgs.standby is not None:
+        nodes[T.STANDBY_ROLE] = cfgs.standby
     return nodes

@@ -11,7 +11,8 @@ import time
 
 
 def warm() -> float:
-    """Compile (or load) the node cores of both laws, the offline loop and the batch engine."""
+    """Compile (or load) the node cores of the shipped laws, the offline loop and the batch
+    engine."""
     t0 = time.perf_counter()
     from pathlib import Path
 
@@ -19,7 +20,7 @@ def warm() -> float:
 
     from hsv_bag.mcap_scan import scan_messages
     from hsv_bringup.graph import GraphOptions, node_parameters, warm_kernels
-    from hsv_bringup.loop import batch_list, compile_loop, run_batch
+    from hsv_bringup.loop import batch_list, compile_run, run_batch
     from hsv_bringup.metrics import true_lumped_disturbance
     from hsv_bringup.offline import run_trace
     from hsv_bringup.scenario import load_scenario, node_configs
@@ -27,11 +28,12 @@ def warm() -> float:
     scan_messages(np.zeros(0, np.uint8), np.zeros(256, np.bool_))    # the bag reader
     true_lumped_disturbance(*(np.zeros(1),) * 3)         # the metrics' f of a recorded run
     scenario = load_scenario('nominal', ['duration_s=0.05'])
-    for controller in ('backstepping', 'adrc'):
+    from hsv_controller.registry import SHIPPED
+    for controller in SHIPPED:
         warm_kernels(node_parameters(scenario, controller, Path('warm'), GraphOptions()))
         run_trace(scenario, controller)
         c = node_configs(scenario, controller)
-        run_batch(batch_list([compile_loop(c.plant, c.reference, c.eso, c.controller)]), 1, 1)
+        run_batch(batch_list([compile_run(c)]), 1, 1)
     return time.perf_counter() - t0
 
 

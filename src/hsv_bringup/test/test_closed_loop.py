@@ -114,7 +114,7 @@ def test_cli_prints_metrics_and_law(tmp_path):
     (['--scenario', 'nope'], "unknown scenario 'nope'"),
     (['--duration', '0.001'], 'duration_s = 0.001 is shorter than one sample'),
     (['--set', 'sample_rate_hz=3'], 'sample_rate_hz = 3.0 does not give a whole number'),
-    (['--controller', 'pid'], "--controller 'pid' is not allowed"),
+    (['--controller', 'pid'], "law 'pid' is not registered: allowed backstepping"),
 ])
 def test_cli_bad_input_one_line_error(tmp_path, args, expected):
     proc = subprocess.run([sys.executable, '-m', 'hsv_bringup.offline', '--out',

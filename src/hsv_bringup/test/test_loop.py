@@ -51,28 +51,30 @@ def _lp(name='disturbed', controller='backstepping', extra=()):
 
 
 def _trace(lp, k_stop=None):
-    tr = np.zeros((lp.final_step + 1, L.N_TRACE))
-    ls, st = L.run_loop(lp, L.loop_init(lp), lp.final_step if k_stop is None else k_stop, tr,
+    tr = L.new_trace(lp)
+    ls, st = L.run_loop(lp, L.loop_init(lp), L.law_work(lp),
+                        lp.final_step if k_stop is None else k_stop, tr,
                         np.zeros(0), 1)
     return ls, st, tr
 
 
-@pytest.mark.parametrize('controller', ['backstepping', 'adrc'])
+@pytest.mark.parametrize('controller', ['backstepping', 'adrc', 'sliding_mode'])
 def test_loop_step_equals_its_py_func(controller):
     _s, _c, lp = _lp(controller=controller, extra=['plant.pitch_noise_std_deg=0.01'])
     ls_c = ls_p = L.loop_init(lp)
-    tr_c = np.zeros((lp.final_step + 1, L.N_TRACE))
+    w_c, w_p = L.law_work(lp), L.law_work(lp)           # each its own law state
+    tr_c = L.new_trace(lp)
     tr_p = np.zeros_like(tr_c)
     for _ in range(300):
-        ls_c, st_c = L.loop_step(lp, ls_c, tr_c, np.zeros(0), 1)
-        ls_p, st_p = L.loop_step.py_func(lp, ls_p, tr_p, np.zeros(0), 1)
+        ls_c, st_c = L.loop_step(lp, ls_c, w_c, tr_c, np.zeros(0), 1)
+        ls_p, st_p = L.loop_step.py_func(lp, ls_p, w_p, tr_p, np.zeros(0), 1)
         assert st_c == st_p == 0
     assert np.allclose(tr_c, tr_p, rtol=0.0, atol=PY_FUNC_TOL, equal_nan=True)
     assert np.array_equal(tr_c, tr_p, equal_nan=True)          # in fact bit for bit
     assert ls_c.plant == ls_p.plant and _same(ls_c.acc, ls_p.acc)
 
 
-@pytest.mark.parametrize('controller', ['backstepping', 'adrc'])
+@pytest.mark.parametrize('controller', ['backstepping', 'adrc', 'sliding_mode'])
 @pytest.mark.parametrize('extra', [(), ('plant.actuator_rate_limit_degps=20',),
                                    ('design.b0_source=live', 'eso.form=euler'),
                                    ('plant.pitch_noise_std_deg=0.02',
@@ -106,16 +108,19 @@ def test_compiled_loop_equals_the_nodes_cores_sample_by_sample(controller, extra
 def test_trace_columns_are_the_contracts_fields():
     assert L.TRUE_STATE_COLUMNS == T.TRUE_STATE_FIELDS
     assert L.ESTIMATE_COLUMNS == T.ESTIMATE_FIELDS
-    assert len(L.TRACE_COLUMNS) == L.N_TRACE
+    cols = L.trace_columns(('a_rad', 'b_radps'))
+    assert len(cols) == L.N_TRACE + 2 and cols[L.TR_INTERNALS:] == ('internals.a_rad',
+                                                                    'internals.b_radps')
+    assert cols[L.TR_FIN_CMD] == 'fin_cmd_rad'
 
 
 def test_segments_give_the_same_run_as_one_call():
     _s, _c, lp = _lp()
     _ls, _st, whole = _trace(lp)
     tr = np.zeros_like(whole)
-    ls = L.loop_init(lp)
+    ls, work = L.loop_init(lp), L.law_work(lp)
     while ls.next_k <= lp.final_step:
-        ls, st = L.run_loop(lp, ls, ls.next_k + 333, tr, np.zeros(0), 1)
+        ls, st = L.run_loop(lp, ls, work, ls.next_k + 333, tr, np.zeros(0), 1)
         assert st == 0
     assert np.array_equal(tr, whole)
 
@@ -280,8 +285,8 @@ def test_acc_rows_round_trip():
 
 
 LOOP_KERNELS_COMPARED = {'loop_step', 'loop_init', 'run_loop', '_acc_row', 'run_batch',
-                         '_list_of', '_push', '_put', '_put_internals', '_measured_row',
-                         '_true_state_row', '_backstepping_row', '_adrc_row'}
+                         '_list_of', '_push', '_put', '_measured_row', '_true_state_row',
+                         'first_law_flies', 'law_work'}
 
 
 def _distinct(cls, start=0.25):
@@ -292,34 +297,36 @@ def _distinct(cls, start=0.25):
 
 
 def test_the_trace_row_writers_write_each_topic_in_its_payload_order():
-    """The writers loop_step inlines (one per topic) equal their py_func, put every value of
-    the plant's sample in the column the contract names, and pad a law's internals with NaN."""
-    from hsv_controller.kernels import AdrcOutput, BacksteppingOutput, BacksteppingState
+    """The writers loop_step inlines (one per topic) equal their py_func and put every value of
+    the plant's sample in the column the contract names; a law's internals follow the fixed
+    columns, as many as the law declares."""
     from hsv_plant.kernels import PlantSample
 
     s = _distinct(PlantSample)
     for writer, columns in ((L._measured_row, L.MEASURED_COLUMNS),
                             (L._true_state_row, L.TRUE_STATE_COLUMNS)):
         assert writer(s) == writer.py_func(s) == tuple(getattr(s, c) for c in columns)
-    bs_out, bs, adrc_out = (_distinct(BacksteppingOutput), _distinct(BacksteppingState, 100.25),
-                            _distinct(AdrcOutput))
-    b0 = 1000.5
-    for writer, args in ((L._backstepping_row, (bs_out, bs, b0)), (L._adrc_row, (adrc_out, b0))):
-        values = writer(*args)
-        assert values == writer.py_func(*args) and len(set(values)) == len(values)
-        assert values[-2:] == (b0, args[0].fin_cmd_rad)        # ..., b0_radps2, fin_unsat_rad
-        rows = np.zeros((2, L.N_TRACE))
-        L._put_internals(rows[0], values)
-        L._put_internals.py_func(rows[1], values)
-        assert np.array_equal(rows[0], rows[1], equal_nan=True)
-        internals = rows[0, L.TR_INTERNALS:]
-        assert tuple(internals[:len(values)]) == values and not rows[0, :L.TR_INTERNALS].any()
-        assert np.isnan(internals[len(values):]).all()
     row_c, row_p = np.zeros(L.N_TRACE), np.zeros(L.N_TRACE)
     L._put(row_c, L.TR_REFERENCE, (1.0, 2.0, 3.0))
     L._put.py_func(row_p, L.TR_REFERENCE, (1.0, 2.0, 3.0))
     assert np.array_equal(row_c, row_p) and row_c.sum() == 6.0
     assert tuple(row_c[L.TR_REFERENCE:L.TR_ESTIMATE]) == (1.0, 2.0, 3.0)
+    for law in ('backstepping', 'adrc', 'sliding_mode'):
+        _s, _c, lp = _lp(controller=law, extra=['duration_s=0.05'])
+        assert L.new_trace(lp).shape == (lp.final_step + 1, L.N_TRACE + lp.n_internals)
+        with pytest.raises(ValueError, match='wrong number of columns'):
+            L.run_loop(lp, L.loop_init(lp), L.law_work(lp), 1,
+                       np.zeros((lp.final_step + 1, L.N_TRACE)),
+                       np.zeros(0), 1)
+
+
+def test_the_flying_law_alternates_at_each_switch_step():
+    _s, _c, lp = _lp(extra=['duration_s=1.0'])
+    assert all(L.first_law_flies(lp, k) and L.first_law_flies.py_func(lp, k) for k in range(3))
+    lp = lp._replace(switch_steps=np.array([10, 20], dtype=np.int64))
+    want = [k < 10 or k >= 20 for k in range(30)]
+    assert [L.first_law_flies(lp, k) for k in range(30)] == want
+    assert [L.first_law_flies.py_func(lp, k) for k in range(30)] == want
 
 
 def test_every_loop_and_metrics_kernel_is_compared_with_its_py_func():
@@ -337,9 +344,10 @@ def test_run_loop_run_batch_and_the_batch_list_equal_their_py_func():
             for c in ('backstepping', 'adrc')]
     lp = runs[0]
     assert result_difference(L.loop_init(lp), L.loop_init.py_func(lp)) == 0.0
+    assert result_difference(L.law_work(lp), L.law_work.py_func(lp)) == 0.0
     def run(kernel):
-        tr, env = np.zeros((lp.final_step + 1, L.N_TRACE)), np.zeros(6)
-        return kernel(lp, L.loop_init(lp), lp.final_step, tr, env, 10), tr, env
+        tr, env = L.new_trace(lp), np.zeros(6)
+        return kernel(lp, L.loop_init(lp), L.law_work(lp), lp.final_step, tr, env, 10), tr, env
     (ls_c, st_c), tr_c, env_c = run(L.run_loop)
     (ls_p, st_p), tr_p, env_p = run(L.run_loop.py_func)
     assert st_c == st_p == 0 and result_difference(ls_c, ls_p) == 0.0

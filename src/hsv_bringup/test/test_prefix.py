@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from hsv_bringup.loop import TRACE_COLUMNS
+from hsv_bringup.loop import trace_columns
 from hsv_bringup.offline import run_trace
 from hsv_bringup.scenario import load_scenario, node_configs
 from hsv_testing.printed import DISTURBED_A4, assert_all_printed
@@ -61,6 +61,7 @@ def test_a_shorter_run_is_exactly_the_prefix_of_a_longer_one():
     assert np.array_equal(short.t_ns, full.t_ns[:4001])
     assert np.array_equal(short.trace, full.trace[:4001])
     # ... and a real closed-loop run: every sample has a fin command and the pitch moves.
-    fin = full.trace[:, TRACE_COLUMNS.index('fin_cmd_rad')]
-    pitch = full.trace[:, TRACE_COLUMNS.index('true.pitch_rad')]
+    cols = trace_columns(())
+    fin = full.trace[:, cols.index('fin_cmd_rad')]
+    pitch = full.trace[:, cols.index('true.pitch_rad')]
     assert np.all(np.isfinite(fin)) and np.ptp(pitch[:4001]) > math.radians(1.0)

@@ -56,11 +56,17 @@ import math
 
 from hsv_controller import kernels as K
 from hsv_controller.kernels import BacksteppingOutput, BacksteppingParams, BacksteppingState
+from hsv_controller.law import ControlLaw
 from hsv_msgs_py.config import ConfigError, param, validate
 
 __all__ = ['BacksteppingConfig', 'BacksteppingState', 'BacksteppingOutput', 'BacksteppingParams',
            'compile_backstepping', 'backstepping_init', 'backstepping_command',
-           'backstepping_update', 'gamma_escape_time_s']
+           'backstepping_update', 'gamma_escape_time_s', 'LAW', 'BACKSTEPPING_FIELDS']
+
+# Internals of hsv/controller/internals (units in the names; the estimates before the update).
+BACKSTEPPING_FIELDS = ('e1_rad', 'e2_radps', 'chi1_radps', 'chi1_dot_radps2', 'eta_hat_radps2',
+                       'gamma_hat', 'adaptive_rad', 'linear_rad', 'b0_radps2', 'fin_unsat_rad')
+_UNITS = ('rad', 'rad/s', 'rad/s', 'rad/s^2', 'rad/s^2', '-', 'rad', 'rad', '1/s^2', 'rad')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,3 +155,33 @@ def gamma_escape_time_s(gamma_hat0: float, lambda2: float, c: float, e2_radps: f
     """Finite escape time t* = 1/(2 λ2 c e2² (ϑ + η̂) γ̂(0)²) of γ̂̇ = k γ̂³ with η̂ held (26)."""
     k = lambda2 * c * e2_radps * e2_radps * vartheta_plus_eta_radps2
     return math.inf if k <= 0.0 else 1.0 / (2.0 * k * gamma_hat0 * gamma_hat0)
+
+
+def pack_backstepping(cfg: BacksteppingConfig, sample_time_s: float):
+    """The law interface's parameter array (layout ``kernels.BS_*``)."""
+    import numpy as np
+    bp = compile_backstepping(cfg, sample_time_s)
+    p = np.zeros(K.BS_ESTIMATED + 1)
+    p[K.BS_C1], p[K.BS_C2], p[K.BS_C], p[K.BS_LAMBDA1], p[K.BS_LAMBDA2] = (
+        bp.c1, bp.c2, bp.c, bp.lambda1, bp.lambda2)
+    p[K.BS_LAW], p[K.BS_PROJECTION] = bp.law, float(bp.projection)
+    p[K.BS_GAMMA_MIN], p[K.BS_GAMMA_MAX], p[K.BS_ETA_MAX] = (
+        bp.gamma_hat_min, bp.gamma_hat_max, bp.eta_hat_max)
+    p[K.BS_INTEGRATOR], p[K.BS_ESTIMATED] = bp.integrator, float(cfg.feedback == 'estimated')
+    return p
+
+
+def _init(cfg: BacksteppingConfig):
+    s = backstepping_init(cfg)
+    return [s.eta_hat, s.gamma_hat]          # order kernels.BS_ETA_HAT, BS_GAMMA_HAT
+
+
+def describe(cfg: BacksteppingConfig) -> str:
+    return (f'backstepping (eq. 25 {cfg.law}, feedback {cfg.feedback}, projection '
+            f'{"on" if cfg.projection else "off"})')
+
+
+LAW = ControlLaw(name='backstepping', config=BacksteppingConfig, step=K.backstepping_step,
+                 internals=tuple(zip(BACKSTEPPING_FIELDS, _UNITS)), init=_init,
+                 pack=pack_backstepping, describe=describe,
+                 doc='adaptive backstepping with ESO, eqs. (21)-(26)')

@@ -16,9 +16,19 @@ Units of kp, kd depend on the ADRC form that uses them (:mod:`hsv_controller.adr
 standard form kp [1/s²], kd [1/s] (closed loop s² + kd s + kp); in the printed form they are
 fin radians per radian (per rad/s) of error.
 
+A constant table (:func:`constant_table`) has one feature point: kp, kd at every time.
+
+A result file of the generic tuner (``hsv-tune --law adrc --params kp_ps2,kd_ps ...``,
+:mod:`hsv_studies.tune`) is read as a gain table too: its ``config`` mapping (the law's whole
+section at the optimum, with ``tuned`` over it) gives ``controller.adrc.kp_ps2`` and
+``controller.adrc.kd_ps``, a constant table; the rest of the file (objective, bounds, draws,
+command) becomes the table's ``meta``.
+
 Shipped tables (``hsv_controller/gains/``): ``paper`` = paper_table1.yaml (Table 1 verbatim),
-``tuned`` = tuned_winged_cone.yaml (``hsv-tune-adrc`` on our winged-cone model, see
-:mod:`hsv_design.tuning`).
+``tuned`` = tuned_winged_cone.yaml (``hsv-tune-adrc`` on our winged-cone model's linearisation
+per feature point, see :mod:`hsv_design.tuning`), ``retuned`` = retuned_adrc.yaml (constant
+kp, kd tuned by ``hsv-tune`` on the nonlinear closed loop over dispersed draws; the command is
+in the file).
 """
 from __future__ import annotations
 
@@ -34,10 +44,15 @@ from hsv_msgs_py.config import ConfigError
 from hsv_msgs_py.kernels import as_float_array, interp_clamped
 
 __all__ = ['GainTable', 'SHIPPED_TABLES', 'shipped_table_path', 'resolve_gain_table_path',
-           'load_gain_table', 'gain_table_from_mapping', 'save_gain_table', 'gain_table_yaml']
+           'load_gain_table', 'gain_table_from_mapping', 'save_gain_table', 'gain_table_yaml',
+           'constant_table', 'TUNED_KP_KEY', 'TUNED_KD_KEY']
 
 GAINS_DIR = Path(__file__).resolve().parent / 'gains'
-SHIPPED_TABLES = {'paper': 'paper_table1.yaml', 'tuned': 'tuned_winged_cone.yaml'}
+SHIPPED_TABLES = {'paper': 'paper_table1.yaml', 'tuned': 'tuned_winged_cone.yaml',
+                  'retuned': 'retuned_adrc.yaml'}
+# The keys of a tuner result file (hsv_studies.tune) that hold constant ADRC gains
+TUNED_KP_KEY = 'controller.adrc.kp_ps2'
+TUNED_KD_KEY = 'controller.adrc.kd_ps'
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,7 +104,7 @@ class GainTable:
 
 
 def shipped_table_path(name: str) -> Path:
-    """Path of a shipped table ('paper' or 'tuned')."""
+    """Path of a shipped table ('paper', 'tuned' or 'retuned')."""
     try:
         return GAINS_DIR / SHIPPED_TABLES[name]
     except KeyError:
@@ -106,10 +121,37 @@ def resolve_gain_table_path(name_or_path: str | os.PathLike) -> Path:
     return Path(text)
 
 
+def constant_table(kp: float, kd: float, meta: Mapping[str, Any] | None = None) -> GainTable:
+    """kp, kd at every time: a table of one feature point (t = 0 s; constant outside it)."""
+    return GainTable((0.0,), (kp,), (kd,), dict(meta or {}))
+
+
+def _tuned_table(mapping: Mapping[str, Any], source: str) -> GainTable:
+    """The constant table of a tuner result file (see the module docstring)."""
+    values: dict[str, Any] = {}
+    for part in ('config', 'tuned'):
+        given = mapping.get(part) or {}
+        if not isinstance(given, Mapping):
+            raise ConfigError(f'{source}: {part} must be a mapping of controller.<law>.<key>')
+        values.update(given)
+    missing = [k for k in (TUNED_KP_KEY, TUNED_KD_KEY) if k not in values]
+    if missing:
+        raise ConfigError(f'{source}: a tuner result without {missing[0]}: allowed a result '
+                          'of hsv-tune --law adrc with gains constant')
+    meta = {k: v for k, v in mapping.items() if k not in ('config', 'tuned')}
+    try:
+        return constant_table(values[TUNED_KP_KEY], values[TUNED_KD_KEY], meta)
+    except ConfigError as exc:
+        raise ConfigError(f'{source}: {exc}') from None
+
+
 def gain_table_from_mapping(mapping: Mapping[str, Any], source: str = 'gain table') -> GainTable:
-    """Build a :class:`GainTable` from a mapping with keys times_s, kp, kd [, meta]."""
+    """Build a :class:`GainTable` from a mapping with keys times_s, kp, kd [, meta], or from
+    a tuner result (key ``tuned``: a constant table)."""
     if not isinstance(mapping, Mapping):
         raise ConfigError(f'{source}: expected a mapping with keys times_s, kp, kd')
+    if 'tuned' in mapping:
+        return _tuned_table(mapping, source)
     allowed = ('times_s', 'kp', 'kd', 'meta')
     unknown = [k for k in mapping if k not in allowed]
     if unknown:
@@ -132,8 +174,8 @@ def gain_table_from_mapping(mapping: Mapping[str, Any], source: str = 'gain tabl
 
 
 def load_gain_table(name_or_path: str | os.PathLike) -> GainTable:
-    """Load 'paper', 'tuned' or a YAML file path; errors name the file. A file is parsed once
-    per content version (a campaign loads the same table for every run)."""
+    """Load 'paper', 'tuned', 'retuned' or a YAML file path; errors name the file. A file is
+    parsed once per content version (a campaign loads the same table for every run)."""
     path = resolve_gain_table_path(name_or_path)
     try:
         st = path.stat()

@@ -12,20 +12,19 @@ import numpy as np
 import pytest
 
 from hsv_controller import kernels as K
-from hsv_controller.adrc import AdrcConfig, adrc_command, compile_adrc, load_adrc_gains
+from hsv_controller.adrc import ADRC_FIELDS, AdrcConfig, adrc_command, compile_adrc, load_adrc_gains
 from hsv_controller.backstepping import (
+    BACKSTEPPING_FIELDS,
     BacksteppingConfig,
     backstepping_command,
     backstepping_init,
     backstepping_update,
 )
 from hsv_controller.core import (
-    ADRC_FIELDS,
-    BACKSTEPPING_FIELDS,
-    INTERNALS_FIELDS,
     ControllerCore,
-    ControllerNodeConfig,
     ControllerOutput,
+    controller_config,
+    controller_config_class,
     describe_law,
 )
 from hsv_controller.gains import (
@@ -182,8 +181,8 @@ def _samples(n=200):
 @pytest.mark.parametrize('feedback', ['measured', 'estimated'])
 def test_core_runs_backstepping_and_reports_its_internals(feedback):
     bcfg = BacksteppingConfig(feedback=feedback)
-    core = ControllerCore(ControllerNodeConfig(law='backstepping', backstepping=bcfg))
-    assert core.fields == BACKSTEPPING_FIELDS == INTERNALS_FIELDS['backstepping']
+    core = ControllerCore(controller_config('backstepping', 100.0, bcfg))
+    assert core.fields == BACKSTEPPING_FIELDS
     state = backstepping_init(bcfg)
     for t_ns, phi_r, dphi, ddphi, dy, dq, x1h, x2h, fh, b0 in _samples():
         pitch, rate = phi_r + dy, dphi + dq
@@ -206,7 +205,7 @@ def test_core_runs_backstepping_and_reports_its_internals(feedback):
 @pytest.mark.parametrize('feedback', ['measured', 'estimated'])
 def test_core_runs_adrc_and_reports_its_internals(form, feedback):
     acfg = AdrcConfig(form=form, feedback=feedback, gains='tuned')
-    core = ControllerCore(ControllerNodeConfig(law='adrc', adrc=acfg))
+    core = ControllerCore(controller_config('adrc', 100.0, acfg))
     assert core.fields == ADRC_FIELDS
     table = load_gain_table('tuned')
     for t_ns, phi_r, dphi, _ddphi, dy, dq, x1h, x2h, fh, b0 in _samples():
@@ -220,10 +219,12 @@ def test_core_runs_adrc_and_reports_its_internals(form, feedback):
     assert core.describe() == f'adrc (eq. 36 {form} form, gains tuned, feedback {feedback})'
 
 
-def test_controller_config_reads_only_the_chosen_law():
-    assert ControllerNodeConfig().keys_in_use() == ('sample_rate_hz', 'law', 'backstepping',
-                                                    'unrecorded_topics')
-    assert ControllerNodeConfig(law='adrc').keys_in_use() == ('sample_rate_hz', 'law', 'adrc',
-                                                              'unrecorded_topics')
+def test_controller_config_holds_only_the_chosen_law():
+    import dataclasses
+    for law in ('backstepping', 'adrc', 'sliding_mode'):
+        names = tuple(f.name for f in dataclasses.fields(controller_config_class(law)))
+        assert names == ('sample_rate_hz', 'law', law, 'unrecorded_topics')
+    with pytest.raises(ConfigError, match="law 'pid' is not registered: allowed backstepping"):
+        controller_config_class('pid')
     with pytest.raises(ConfigError, match='law'):
-        ControllerNodeConfig(law='pid')
+        controller_config_class('adrc')(law='backstepping')      # the type is one law's

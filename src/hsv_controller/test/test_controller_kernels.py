@@ -150,6 +150,104 @@ def _():
                             ('one point', ONE_POINT))]
 
 
+# -- the law interface's step kernels (arrays updated in place are compared too) -------------
+
+def _inputs():
+    """LawInputs: level flight, a disturbed sample, a far-off one, and seeded random ones."""
+    from hsv_controller.law import LawInputs
+    rng = np.random.default_rng(19)
+    fixed = [(0.0, 0.05, 0.01, 0.003, 0.03, 0.05, 0.031, 0.049, 0.2, B0, T_S),
+             (35.0, 0.05, 0.0, 0.0, 0.05, 0.0, 0.05, 0.0, -2.0, B0, T_S),
+             (150.0, 0.3, -0.2, 0.1, -0.2, 0.4, -0.19, 0.41, 5.0, 1.45, T_S)]
+    rand = [(float(t), *(float(v) for v in rng.normal(0.0, 0.1, 8)), B0, T_S)
+            for t in rng.uniform(0.0, 150.0, 5)]
+    return [LawInputs(*v) for v in fixed + rand]
+
+
+def _step_cases(law_name, configs):
+    from hsv_controller.registry import get_law
+    law = get_law(law_name)
+    out = []
+    for label, cfg in configs:
+        p, st = law.arrays(cfg, T_S)
+        for u in _inputs():
+            out.append((f'{label}, t = {u.t_s}', (p, st.copy(), u, np.zeros(len(law.fields))),
+                        None))
+    return out
+
+
+@cases('backstepping_step')
+def _():
+    return _step_cases('backstepping', [
+        ('printed', BacksteppingConfig()), ('proof', BacksteppingConfig(law='proof')),
+        ('estimated euler', BacksteppingConfig(feedback='estimated', integrator='euler')),
+        ('escape', BacksteppingConfig(projection=False, gamma_hat0=5.0, lambda2=1e3))])
+
+
+@cases('adrc_step')
+def _():
+    from hsv_controller.adrc import AdrcConfig
+    return _step_cases('adrc', [('paper', AdrcConfig()),
+                                ('printed tuned', AdrcConfig(form='printed', gains='tuned')),
+                                ('estimated', AdrcConfig(feedback='estimated'))])
+
+
+@cases('sliding_mode_step')
+def _():
+    from hsv_controller.sliding_mode import SlidingModeConfig
+    return _step_cases('sliding_mode', [('default', SlidingModeConfig()),
+                                        ('thin layer', SlidingModeConfig(phi_radps=1e-4)),
+                                        ('estimated', SlidingModeConfig(feedback='estimated'))])
+
+
+@cases('sliding_mode_command')
+def _():
+    return [(f's/Phi {x}', (3.0, 1.5, 0.02, x * 0.01, 0.0, 0.3, -0.2, B0), None)
+            for x in (-10.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 10.0)]
+
+
+@cases('sat')
+def _():
+    return [(str(x), (x,), None) for x in (-INF, -3.0, -1.0, -0.25, 0.0, 0.25, 1.0, 3.0, INF)]
+
+
+@cases('feedback_states')
+def _():
+    return [(f'estimated {e}', (e, u), None) for e in (0.0, 1.0) for u in _inputs()[:2]]
+
+
+def test_the_step_kernels_are_the_equation_kernels():
+    """Each law's step writes the internals its equation kernel computes and returns δz."""
+    from hsv_controller.adrc import AdrcConfig
+    from hsv_controller.registry import get_law
+    from hsv_controller.sliding_mode import SlidingModeConfig
+    u = _inputs()[0]
+    law = get_law('sliding_mode')
+    cfg = SlidingModeConfig()
+    p, st = law.arrays(cfg, T_S)
+    out = np.zeros(len(law.fields))
+    fin = law.step(p, st, u, out)
+    e, e_dot = u.phi_r_rad - u.pitch_rad, u.phi_r_dot_radps - u.rate_radps
+    want, surface = K.sliding_mode_command(cfg.lambda_ps, cfg.k_radps2, cfg.phi_radps, e, e_dot,
+                                           u.phi_r_ddot_radps2, u.f_hat_radps2, u.b0_radps2)
+    assert fin == want and tuple(out) == (e, e_dot, surface, K.sat(surface / cfg.phi_radps),
+                                          u.b0_radps2, want)
+    law = get_law('adrc')
+    p, st = law.arrays(AdrcConfig(), T_S)
+    fin = law.step(p, st, u, np.zeros(6))
+    assert fin == K.adrc_command(PAPER, u.t_s, u.phi_r_rad, u.phi_r_dot_radps, u.pitch_rad,
+                                 u.rate_radps, u.f_hat_radps2, u.b0_radps2).fin_cmd_rad
+    law = get_law('backstepping')
+    p, st = law.arrays(BacksteppingConfig(), T_S)
+    fin = law.step(p, st, u, np.zeros(10))
+    s0 = BacksteppingState(0.1, 0.1)
+    o = K.backstepping_command(P_PRINTED, s0, u.phi_r_rad, u.phi_r_dot_radps,
+                               u.phi_r_ddot_radps2, u.pitch_rad, u.rate_radps, u.f_hat_radps2,
+                               u.b0_radps2)
+    assert fin == o.fin_cmd_rad
+    assert tuple(st) == tuple(K.backstepping_update(P_PRINTED, s0, o))   # updated in place
+
+
 def test_every_kernel_has_cases():
     assert _kernels(K) == set(CASES)
 

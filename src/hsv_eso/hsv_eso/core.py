@@ -16,7 +16,7 @@ from typing import NamedTuple
 from hsv_eso.eso import EsoConfig, eso_gains, eso_init, eso_update
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.b0 import B0Config, compile_b0
-from hsv_msgs_py.config import REQUIRED, param, sample_rate_param, validate
+from hsv_msgs_py.config import REQUIRED, controllers_param, param, sample_rate_param, validate
 from hsv_msgs_py.kernels import b0_radps2
 
 
@@ -29,6 +29,7 @@ class EsoNodeConfig:
     b0: B0Config = param(REQUIRED, doc='input gain b0 = a4 (scheduled or live), from the '
                          "run's design (required: no default)")
     unrecorded_topics: str = param('', doc=T.UNRECORDED_DOC)
+    controllers: int = controllers_param()
 
     def __post_init__(self) -> None:
         validate(self)

@@ -32,7 +32,8 @@ class EsoNode(HsvNode):
                 JointState, T.TRUE_STATE.name, self.guard(self.on_true_state), loop_qos(),
                 raw=True))
         self.gate = ReadyGate(self, [(self.pub, T.expected_subscribers(
-                                  T.ESTIMATE, cfg.unrecorded_topics))],
+                                  T.ESTIMATE, cfg.unrecorded_topics,
+                                  controllers=cfg.controllers))],
                               [(s, 1) for s in self.subs], role='eso')
 
     def on_measured(self, raw: bytes) -> None:

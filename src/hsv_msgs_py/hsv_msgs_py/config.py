@@ -33,7 +33,7 @@ __all__ = ['ConfigError', 'REQUIRED', 'param', 'field_default', 'validate', 'fro
            'to_mapping', 'flatten',
            'from_flat', 'FieldSpec', 'parse_override', 'strictly_increasing', 'flatten_mapping',
            'field_spec', 'check_value', 'read_named_yaml', 'shipped_names',
-           'sample_rate_param', 'duration_param']
+           'sample_rate_param', 'duration_param', 'controllers_param']
 
 
 class ConfigError(ValueError):
@@ -114,6 +114,14 @@ def strictly_increasing(name: str, values: Any) -> None:
                               f'{values[i]!r} after {values[i - 1]!r}')
 
 
+def _open_section(obj: Any) -> bool:
+    """A section whose keys are known only at run time (e.g. one per registered control law):
+    a class or instance with ``config_section = True`` and ``section_type(key, prefix)`` (the
+    type of a sub-section), ``from_config(mapping, prefix, from_mapping)`` and
+    ``to_config(to_mapping)``."""
+    return getattr(obj, 'config_section', False) is True
+
+
 @functools.cache
 def _field_types(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)   # evaluating the annotations costs ~0.1 ms a class
@@ -134,7 +142,7 @@ def validate(instance: Any, prefix: str = '') -> None:
     for f in dataclasses.fields(instance):
         spec = f.metadata.get('spec')
         value = getattr(instance, f.name)
-        if spec is None or dataclasses.is_dataclass(value):
+        if spec is None or dataclasses.is_dataclass(value) or _open_section(value):
             continue
         _check_field(prefix + f.name, types[f.name], spec, value)
 
@@ -167,6 +175,8 @@ def _check_field(path: str, hint: Any, spec: FieldSpec, value: Any) -> None:
 
 def _coerce(path: str, hint: Any, value: Any) -> Any:
     """Convert a YAML/CLI value to the field's type (int->float, list->tuple, nested)."""
+    if _open_section(hint):
+        return hint.from_config(value, path + '.', from_mapping)
     if dataclasses.is_dataclass(hint):
         if not isinstance(value, Mapping):
             raise ConfigError(f'{path} = {value!r} must be a mapping of keys')
@@ -193,6 +203,10 @@ def field_spec(cls: type, key: str) -> tuple[Any, FieldSpec]:
     an unknown key is a :class:`ConfigError` naming the keys allowed at that level."""
     node, done = cls, []
     for part in key.split('.'):
+        if _open_section(node):
+            node, spec = node.section_type(part, '.'.join(done) + '.'), None
+            done.append(part)
+            continue
         if not dataclasses.is_dataclass(node):
             raise ConfigError(f'unknown key {key}: {".".join(done)} is a value, not a section')
         fields = {f.name: f for f in dataclasses.fields(node) if f.init}
@@ -267,7 +281,9 @@ def to_mapping(instance: Any) -> dict[str, Any]:
         if used is not None and f.name not in used:
             continue          # a mode-dependent config shows only the keys its mode reads
         value = getattr(instance, f.name)
-        if dataclasses.is_dataclass(value):
+        if _open_section(value):
+            out[f.name] = value.to_config(to_mapping)
+        elif dataclasses.is_dataclass(value):
             out[f.name] = to_mapping(value)
         elif isinstance(value, tuple):
             out[f.name] = list(value)
@@ -386,3 +402,11 @@ def duration_param() -> Any:
     """The ``duration_s`` field: a run's length, the time of its last sample."""
     return param(150.0, unit='s', doc='run length: the last sample is at this time', lo=0.0,
                  lo_open=True, hi=1e5)
+
+
+def controllers_param() -> Any:
+    """The ``controllers`` field of the nodes that publish the controllers' inputs: how many
+    controller nodes subscribe (2 in a run with hand-overs: the one flying and the one on
+    standby); their ready gates wait for that many subscriptions."""
+    return param(1, doc='controller nodes subscribed to the loop topics (2 with hand-overs)',
+                 lo=1, hi=2)

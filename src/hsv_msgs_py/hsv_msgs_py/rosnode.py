@@ -108,7 +108,8 @@ def declare_config(node: Node, cls: type) -> Any:
     values: dict[str, Any] = {}
     for name, hint, spec, default in _leaves(cls):
         desc = _descriptor(name, hint, spec)
-        if default is C.REQUIRED:
+        empty = isinstance(default, tuple) and not default   # rclpy types [] as a byte array
+        if default is C.REQUIRED or empty:
             value = Parameter.Type(desc.type)      # statically typed, no default value
         else:
             value = list(default) if isinstance(default, tuple) else default
@@ -124,6 +125,8 @@ def declare_config(node: Node, cls: type) -> Any:
                               EXIT_CONFIG) from None
         v = param.value
         if v is None:
+            if empty:
+                values[name] = ()
             continue                # a required parameter not given: from_flat names it
         values[name] = tuple(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist') else v
     try:

@@ -93,9 +93,10 @@ RECORDER_ROLE = 'recorder'
 REFERENCE_ROLE = 'reference'
 ESO_ROLE = 'eso'
 CONTROLLER_ROLE = 'controller'
+STANDBY_ROLE = 'controller_standby'   # a run with hand-overs: the law that is not flying
 PLANT_ROLE = 'plant'
 # The order hsv-run starts them in: the plant, which owns /clock, last.
-ROLES = (RECORDER_ROLE, REFERENCE_ROLE, ESO_ROLE, CONTROLLER_ROLE, PLANT_ROLE)
+ROLES = (RECORDER_ROLE, REFERENCE_ROLE, ESO_ROLE, CONTROLLER_ROLE, STANDBY_ROLE, PLANT_ROLE)
 # The roles the plant waits for on hsv/run/ready before sample 0: all the others.
 READY_ROLES = (REFERENCE_ROLE, ESO_ROLE, CONTROLLER_ROLE, RECORDER_ROLE)
 
@@ -319,11 +320,15 @@ def unrecorded_names(unrecorded: str) -> set[str]:
     return {t.name for t in topics if t is not None}
 
 
-def expected_subscribers(topic: Topic, unrecorded: str = '', count: int | None = None) -> int:
+def expected_subscribers(topic: Topic, unrecorded: str = '', count: int | None = None,
+                         controllers: int = 1) -> int:
     """Subscriptions a publisher of ``topic`` waits for before the start: the contract's
     subscriber roles (or ``count``), less the recorder when the run does not record the topic
-    (``unrecorded``: comma-separated topic names, from ``--record-topics/--record-exclude``)."""
+    (``unrecorded``: comma-separated topic names, from ``--record-topics/--record-exclude``),
+    plus the controller on standby of a run with hand-overs (``controllers`` = 2)."""
     n = len(topic.subscribers) if count is None else count
+    if CONTROLLER_ROLE in topic.subscribers:
+        n += controllers - 1
     if RECORDER_ROLE in topic.subscribers and topic.name in unrecorded_names(unrecorded):
         n -= 1
     return max(n, 0)

@@ -137,8 +137,9 @@ def test_qos_table_and_its_rosbag2_form():
 
 
 def test_the_roles_are_declared_once_and_every_topic_names_them():
-    assert len(set(T.ROLES)) == len(T.ROLES) == 5 and T.ROLES[-1] == T.PLANT_ROLE   # last
-    assert sorted(T.READY_ROLES) == sorted(set(T.ROLES) - {T.PLANT_ROLE})
+    assert len(set(T.ROLES)) == len(T.ROLES) == 6 and T.ROLES[-1] == T.PLANT_ROLE   # last
+    # the standby controller runs only with hand-overs (hsv-run then adds it to the wait)
+    assert sorted(T.READY_ROLES) == sorted(set(T.ROLES) - {T.PLANT_ROLE, T.STANDBY_ROLE})
     for t in T.RECORDED + (T.RUN_END,):
         assert t.publisher in T.ROLES, t.name
         # a subscriber is a role, or a remark on who else may read it (e.g. 'every node ...')
@@ -146,3 +147,5 @@ def test_the_roles_are_declared_once_and_every_topic_names_them():
     assert T.READY.subscribers == (T.PLANT_ROLE,)
     assert f"({', '.join(T.READY_ROLES)})" in T.READY.doc
     assert T.expected_subscribers(T.MEASURED, 'hsv/measured') == len(T.MEASURED.subscribers) - 1
+    assert T.expected_subscribers(T.REFERENCE, controllers=2) == len(T.REFERENCE.subscribers) + 1
+    assert T.expected_subscribers(T.CLOCK, controllers=2) == len(T.CLOCK.subscribers)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import dataclasses
 
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.config import duration_param, param, sample_rate_param, validate
+from hsv_msgs_py.config import controllers_param, duration_param, param, sample_rate_param, validate
 from hsv_reference.profiles import ReferenceConfig, ReferenceSample, make_profile
 
 
@@ -19,6 +19,7 @@ class ReferenceNodeConfig:
                                      '(derived from the scenario by the run tools)',
                                      lo=-1.5, hi=1.5)
     unrecorded_topics: str = param('', doc=T.UNRECORDED_DOC)
+    controllers: int = controllers_param()
 
     def __post_init__(self) -> None:
         validate(self)

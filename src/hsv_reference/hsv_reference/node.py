@@ -32,7 +32,8 @@ class ReferenceNode(HsvNode):
         self.sub = self.create_subscription(JointState, T.MEASURED.name,
                                             self.guard(self.on_measured), loop_qos(), raw=True)
         self.gate = ReadyGate(self, [(self.pub, T.expected_subscribers(
-                                  T.REFERENCE, cfg.unrecorded_topics))], [(self.sub, 1)],
+                                  T.REFERENCE, cfg.unrecorded_topics,
+                                  controllers=cfg.controllers))], [(self.sub, 1)],
                               role='reference')
 
     def publish(self, t_ns: int) -> None:

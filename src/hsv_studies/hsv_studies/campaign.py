@@ -14,6 +14,14 @@ Ctrl-C keeps them and ``--resume`` runs only what is missing. At the end: ``runs
 full. ``--rerun K`` turns run K into an ordinary run directory with a full bag (offline, or
 ``--graph`` through the node graph) whose metrics equal the table's rows exactly.
 
+Controllers are any laws, each named by its spec (a shipped name, an ``hsv.laws`` entry point,
+``module.path:NAME``; docs/campaigns.md, "Controllers: any law"): the plan's controller list
+(``Plan.controllers``) is resolved in one place, :func:`hsv_studies.chunks.resolve_controllers`,
+wherever a plan is made or read (the command, ``--resume``, ``--rerun``, each Dask task), and
+every engine (the batch chunks, the worst-case search, the re-runs, the figures) iterates over
+that list. A controller flown by another engine (a black-box node through the node graph) joins
+the same list and the same table rows.
+
 This module is the command; the plan, the campaign directory and the checks of ``--resume`` are
 :mod:`hsv_studies.campaign_plan`, the executors :mod:`hsv_studies.campaign_exec`.
 """
@@ -36,8 +44,8 @@ from hsv_msgs_py.status import (
     command_error,
     console_entry,
 )
-from hsv_studies import table
-from hsv_studies.campaign_exec import caused_by_interrupt, connect, execute
+from hsv_studies import external, table
+from hsv_studies.campaign_exec import caused_by_interrupt, check_workers, connect, execute
 from hsv_studies.campaign_plan import (
     CHUNK_DIR,
     CampaignError,
@@ -58,16 +66,17 @@ def finish(plan: Plan, out: Path, wall_s: float, args: argparse.Namespace) -> st
     from hsv_studies.campaign_results import assemble, worst_cases, write_figures
 
     rows, env = assemble(plan, load_chunks(out))
-    table.write_rows(out / 'runs.csv', plan.parsed.keys, rows)
+    view, every = external.joined(plan, rows, out)     # --external: its rows beside the laws'
+    table.write_rows(out / 'runs.csv', plan.parsed.keys, every)
     extra: dict[str, Any] = {'timing': {
         'wall_s': wall_s, 'loops': len(rows), 'runs_per_s': len(rows) / wall_s if wall_s else 0,
         'executor': f'Dask {args.scheduler}' if args.scheduler else 'in-process, all cores'}}
     if args.worst_case:
         extra['worst_case'] = worst_cases(plan, rows, out, args.generations, _say(args))
     figures = [] if args.no_figures else write_figures(plan, rows, env, out)
-    s = summary.summarise(plan, rows, extra)
+    s = summary.summarise(view, every, extra | external.summary_extra(out))
     (out / 'summary.json').write_text(json.dumps(s, indent=2, allow_nan=True) + '\n')
-    text = summary.markdown(s, figures)
+    text = summary.markdown(s, figures) + external.markdown(s)
     (out / 'summary.md').write_text(text)
     return text
 
@@ -81,8 +90,14 @@ def _say(args: argparse.Namespace) -> Callable[[str], None]:
 
 def rerun(args: argparse.Namespace) -> int:
     """``--rerun K``: run K of the campaign in ``--out`` as run directories, one per controller,
-    beside the campaign (``reruns/<K>-<controller>[-graph]``); its metrics against the row."""
-    from hsv_studies.campaign_results import compare_row, rerun_graph, rerun_offline
+    beside the campaign (``reruns/<K>-<controller>[-graph]``); its metrics against the row
+    (and, offline, the reason a failed row's loop stopped against the re-run's)."""
+    from hsv_studies.campaign_results import (
+        GraphRunFailed,
+        compare_row,
+        rerun_graph,
+        rerun_offline,
+    )
 
     out = Path(args.out)
     plan = load_plan(out)
@@ -92,13 +107,28 @@ def rerun(args: argparse.Namespace) -> int:
     values = plan.parsed.draw(plan.seed, args.rerun)
     code = 0
     for c in plan.controllers:
+        row = rows[args.rerun, c]
         d = out / 'reruns' / f'{args.rerun}-{c}{"-graph" if args.graph else ""}'
         if d.exists():
             raise CampaignError(f'{d} exists: nothing is overwritten; remove it to re-run')
-        m = (rerun_graph(plan, values, c, d) if args.graph else
-             rerun_offline(plan, values, c, d).metrics.as_dict())
-        diff = compare_row(rows[args.rerun, c], m)
+        if args.graph:
+            try:
+                diff = compare_row(row, rerun_graph(plan, values, c, d))
+            except GraphRunFailed as exc:
+                if row['status'] == 0:
+                    raise CampaignError(str(exc)) from None
+                print(f'hsv-campaign: run {args.rerun} {c}: {d}: the node graph stopped as the '
+                      f'campaign row did (row: {row["error"]}; node graph: '
+                      f'{str(exc).split(": ", 1)[1]})', file=sys.stderr)
+                continue
+        else:
+            run = rerun_offline(plan, values, c, d)
+            diff = compare_row(row, run.metrics.as_dict())
+            if row['status'] > 0 and row['error'] != (run.failure or ''):
+                diff.append(f'error: row {row["error"]!r}, re-run {run.failure!r}')
         verdict = 'equal the campaign row exactly' if not diff else 'DIFFER: ' + '; '.join(diff)
+        if not diff and row['status'] > 0:
+            verdict += f' (both stopped: {row["error"]})'
         print(f'hsv-campaign: run {args.rerun} {c}: {d}: metrics {verdict}', file=sys.stderr)
         code = code or (1 if diff else 0)
     return code
@@ -114,9 +144,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help='shipped name or YAML path (default disturbed)')
     ap.add_argument('--set', action='append', default=None, metavar='KEY=VALUE',
                     help='override a base-scenario value (repeatable)')
-    ap.add_argument('--controller', default=None,
-                    help='comma-separated laws, all flown on the same draws (default '
-                         'backstepping,adrc)')
+    ap.add_argument('--controller', default=None, metavar='LAWS',
+                    help='comma-separated laws, all flown on the same draws: shipped names '
+                         '(backstepping, adrc, sliding_mode), installed ones, or '
+                         'module.path:NAME (default backstepping,adrc)')
     ap.add_argument('--runs', type=int, default=None, help='number of draws (default 1000)')
     ap.add_argument('--dispersion', default=None,
                     help='paper | wide | a YAML path (default paper)')
@@ -138,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--graph', action='store_true', help='with --rerun: through the node graph')
     ap.add_argument('--no-figures', action='store_true', help='skip the figures')
     ap.add_argument('--quiet', action='store_true', help='no progress line')
+    external.add_options(ap)
     return ap
 
 
@@ -168,9 +200,13 @@ def main(argv: list[str] | None = None) -> int:
     with contextlib.ExitStack() as stack:
         try:
             plan, out, done = open_campaign(args)
+            externals = external.open_externals(args, plan, out)
             client = stack.enter_context(connect(args.scheduler)) if args.scheduler else None
+            if client is not None:
+                check_workers(client, plan, args.scheduler)
             if not args.resume:
                 create_out(out, plan)
+                external.save_externals(out, externals)
         except (ConfigError, CampaignError, ValueError, OSError) as exc:
             return command_error('hsv-campaign', exc)
         except (KeyboardInterrupt, SystemError) as exc:     # SystemError: see run_embedded
@@ -181,11 +217,14 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_INTERRUPTED
         try:
             wall = execute(plan, out, done, args, client)
+            if externals:
+                from hsv_studies.external_exec import execute as execute_external
+                execute_external(plan, out, externals, args, client)
         except KeyboardInterrupt:
             print(f'hsv-campaign: interrupted: {_kept(plan, out)}; continue with: '
                   f'{resume_command(out, args)}', file=sys.stderr)
             return EXIT_INTERRUPTED
-        except OSError as exc:
+        except (OSError, CampaignError) as exc:
             return command_error('hsv-campaign', f'{exc}; {_kept(plan, out)}; continue with: '
                                  f'{resume_command(out, args)}', EXIT_FAILED)
     text = finish(plan, out, wall, args)

@@ -13,6 +13,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+from hsv_msgs_py.config import ConfigError
 from hsv_studies.campaign_plan import CampaignError, save_chunk
 from hsv_studies.chunks import Plan, run_chunk
 
@@ -94,6 +95,29 @@ def connect(scheduler: str) -> Any:
             'running there (dask scheduler --host HOST --port PORT, docs/campaigns.md)') from None
 
 
+def _load_laws(specs: list[str]) -> str:
+    """On a worker: '' when every controller spec resolves there, else the one-line reason."""
+    from hsv_studies.chunks import resolve_controllers
+    try:
+        resolve_controllers(specs)
+    except Exception as exc:         # the user's module: any failure is one line
+        return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+    return ''
+
+
+def check_workers(client: Any, plan: Plan, scheduler: str) -> None:
+    """Every worker of the cluster resolves the plan's controllers as this process does (a
+    ``module.path:NAME`` law must be importable on the workers, an entry-point law installed
+    there); CampaignError naming the first worker that cannot, before anything is written."""
+    answers = client.run(_load_laws, list(plan.controllers))
+    bad = sorted((w, why) for w, why in answers.items() if why)
+    if bad:
+        worker, why = bad[0]
+        raise CampaignError(f'--scheduler {scheduler}: worker {worker} cannot load the '
+                            f'controllers: {why} (a law must be importable on every worker: '
+                            'docs/campaigns.md)')
+
+
 def run_dask(plan: Plan, chunks: list[list[int]], on_result: Callable[[dict], None],
              client: Any, threads: int | None = 1) -> None:
     """Every chunk as a task on the cluster of ``client`` (:func:`connect`); results saved as
@@ -105,7 +129,11 @@ def run_dask(plan: Plan, chunks: list[list[int]], on_result: Callable[[dict], No
     futures = [client.submit(run_chunk, key, runs, threads, pure=False) for runs in chunks]
     try:
         for fut in as_completed(futures):
-            on_result(fut.result())
+            try:
+                res = fut.result()
+            except ConfigError as exc:       # a worker that joined later lacks a law's module
+                raise CampaignError(f'a Dask worker cannot run the plan: {exc}') from None
+            on_result(res)
     finally:
         client.cancel(futures)
 

@@ -23,9 +23,9 @@ from hsv_studies.chunks import Plan
 PLAN_FILE = 'campaign.yaml'
 CHUNK_DIR = 'chunks'
 ENVELOPE_PERIOD_S = 0.5
-LAWS = ('backstepping', 'adrc')
 # The options that define the plan, and their defaults. The parser's defaults are None so that
 # --resume knows which of them were given (those must match campaign.yaml; the rest come from it).
+# The default controllers are the paper's comparison; --controller takes any law spec.
 PLAN_DEFAULTS = {'scenario': 'disturbed', 'set': [], 'controller': 'backstepping,adrc',
                  'runs': 1000, 'dispersion': 'paper', 'seed': 1}
 
@@ -36,16 +36,18 @@ class CampaignError(ValueError):
 # -- the plan ---------------------------------------------------------------------------------
 def make_plan(scenario: str, overrides: list[str], controllers: list[str], runs: int,
               dispersion: str, seed: int, envelope_period_s: float = ENVELOPE_PERIOD_S) -> Plan:
-    """A validated plan: every key, distribution and bound, and run 0 of each controller, are
-    checked before any run starts (raises ConfigError, one line)."""
+    """A validated plan: every controller (a law spec, resolved first, so that the sections
+    ``controller.<law>.*`` of a ``module.path:NAME`` law are known to the scenario and the
+    dispersion), every key, distribution and bound, and run 0 of each controller, are checked
+    before any run starts (raises ConfigError, one line)."""
     from hsv_bringup.scenario import Scenario, scenario_mapping
-    from hsv_studies.chunks import loop_params
+    from hsv_studies.chunks import loop_params, resolve_controllers
     from hsv_studies.dispersion import load_dispersion
 
-    bad = [c for c in controllers if c not in LAWS]
-    if bad or not controllers:
-        raise ConfigError(f'--controller {",".join(controllers)!r} is not allowed: allowed a '
-                          'comma-separated list of ' + ', '.join(LAWS))
+    try:
+        resolve_controllers(controllers)
+    except ConfigError as exc:
+        raise ConfigError(f'--controller {",".join(controllers) or repr("")}: {exc}') from None
     if runs < 1:
         raise ConfigError(f'--runs {runs} is not allowed: allowed a whole number >= 1')
     if not 0 <= seed < 2 ** 63:
@@ -65,10 +67,15 @@ def save_plan(plan: Plan, out: Path) -> None:
 
 
 def load_plan(out: Path) -> Plan:
+    """The plan in ``out``; its controllers are resolved first (a ``module.path:NAME`` law
+    must be importable here as where the campaign ran)."""
     path = out / PLAN_FILE
     if not path.is_file():
         raise CampaignError(f'{out} holds no campaign ({PLAN_FILE} missing)')
-    return Plan.from_mapping(yaml.safe_load(path.read_text()))
+    try:
+        return Plan.from_mapping(yaml.safe_load(path.read_text()))
+    except ConfigError as exc:
+        raise CampaignError(f'{path}: {exc}') from None
 
 
 # -- chunks on disk ---------------------------------------------------------------------------
@@ -231,4 +238,6 @@ def resume_command(out: Path, args: argparse.Namespace) -> str:
         cmd += ['--worst-case', '--generations', str(args.generations)]
     if args.no_figures:
         cmd.append('--no-figures')
+    from hsv_studies.external import resume_options
+    cmd += resume_options(args)              # --external's executor options
     return shlex.join(cmd)

@@ -12,9 +12,25 @@ from typing import Any
 
 import numpy as np
 
+from hsv_bringup import loop as L
 from hsv_bringup.metrics import METRIC_KEYS
+from hsv_msgs_py import topics as T
 from hsv_studies import table
-from hsv_studies.chunks import Plan, chunk_metrics, run_scenario
+from hsv_studies.chunks import STATUS_CONFIG, Plan, chunk_metrics, run_scenario
+
+
+def stop_reason(plan: Plan, controller: str, status: int, acc_row: np.ndarray) -> str:
+    """Why a run's loop stopped, in the offline runner's words (the same line its re-run
+    records as its outcome): the plant broke down, the observer's input was not finite, or the
+    law returned a non-finite command, with the time. '' for a run that did not stop."""
+    from hsv_bringup.offline import _loop_failure  # the one wording of a loop's failure
+    from hsv_controller.registry import get_law
+
+    if status in (L.STATUS_OK, STATUS_CONFIG):
+        return ''
+    done = int(acc_row[0])                               # samples complete (MetricsAcc.n)
+    return _loop_failure(status, T.seconds(max(done - 1, 0) * plan.sample_time_ns),
+                         get_law(controller).name, T.seconds(done * plan.sample_time_ns))
 
 
 def assemble(plan: Plan, chunks: list[dict[str, Any]]) -> tuple[list[dict[str, Any]],
@@ -31,9 +47,10 @@ def assemble(plan: Plan, chunks: list[dict[str, Any]]) -> tuple[list[dict[str, A
                 continue
             rows = []
             for ci, c in enumerate(plan.controllers):
-                rows.append(table.row_of(k, c, plan.seed, ch['draws'][i],
-                                         int(ch['status'][ci, i]), metrics[ci][i],
-                                         ch['errors'].get((ci, i), '')))
+                st = int(ch['status'][ci, i])
+                rows.append(table.row_of(k, c, plan.seed, ch['draws'][i], st, metrics[ci][i],
+                                         ch['errors'].get((ci, i))
+                                         or stop_reason(plan, c, st, ch['acc'][ci, i])))
                 env[c][k] = ch['env'][ci, i]
             by_run[k] = rows
     rows = [r for k in sorted(by_run) for r in by_run[k]]
@@ -49,21 +66,45 @@ def rerun_offline(plan: Plan, values: dict[str, Any], controller: str, run_dir: 
     return run
 
 
+class GraphRunFailed(ValueError):
+    """A node-graph re-run stopped without metrics (one line: hsv-run's reason)."""
+
+
+def graph_scenario_yaml(scenario: Any, controller: str) -> str:
+    """The scenario file ``hsv-run --controller controller`` reads for a re-run: the draw's
+    resolved scenario without the sections of the plan's other ``module.path:NAME`` laws (a
+    fresh process knows a law's section by its name only once that law is named by
+    ``--controller``; the sections of other laws do not enter this run)."""
+    import yaml
+
+    from hsv_controller.registry import get_law, law_names
+    data = yaml.safe_load(scenario.to_yaml())
+    keep = set(law_names()) | {get_law(controller).name}
+    data['controller'] = {k: v for k, v in (data.get('controller') or {}).items() if k in keep}
+    return yaml.safe_dump(data, sort_keys=False)
+
+
 def rerun_graph(plan: Plan, values: dict[str, Any], controller: str, run_dir: Path) -> dict:
-    """One draw through the node graph (``hsv-run`` on the draw's resolved scenario file);
-    returns the metrics it wrote (metrics.json)."""
+    """One draw through the node graph (``hsv-run`` on the draw's resolved scenario file, in an
+    environment like this process's: a ``module.path:NAME`` law must be importable there too);
+    returns the metrics it wrote (metrics.json). :class:`GraphRunFailed` when it stopped
+    without them (e.g. the law's non-finite command stopped it: hsv-run's reason)."""
     import json
+
     scenario = run_scenario(plan, values)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     path = run_dir.parent / f'{run_dir.name}.scenario.yaml'
-    path.write_text(scenario.to_yaml())
+    path.write_text(graph_scenario_yaml(scenario, controller))
     proc = subprocess.run([sys.executable, '-m', 'hsv_bringup.run', '--quiet', '--scenario',
                            str(path), '--controller', controller, '--out', str(run_dir)],
                           capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f'node-graph re-run failed (exit {proc.returncode}): '
-                           + (proc.stderr.strip().splitlines() or ['no output'])[-1])
-    return json.loads((run_dir / 'metrics.json').read_text())['metrics']
+    record = run_dir / 'metrics.json'
+    if proc.returncode != 0 and not record.is_file():
+        lines = [ln for ln in proc.stderr.strip().splitlines() if ': error: ' in ln] or \
+            proc.stderr.strip().splitlines() or ['no output']
+        raise GraphRunFailed(f'node-graph re-run of {controller} failed (exit {proc.returncode}): '
+                             + lines[0].split(': error: ', 1)[-1])
+    return json.loads(record.read_text())['metrics']
 
 
 def compare_row(row: dict[str, Any], metrics: dict[str, Any]) -> list[str]:

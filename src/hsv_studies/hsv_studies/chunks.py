@@ -7,6 +7,14 @@ returns plain arrays, so it pickles; its results depend on the plan and the run 
 thread count or the worker. The per-run path is the offline runner's (:func:`scenario_of`,
 :func:`node_configs`, :func:`compile_loop`), so a run re-done with the offline runner or the
 node graph gives the same metrics bit for bit.
+
+Controllers are named by their law *spec* (:mod:`hsv_controller.registry`: a shipped name, an
+``hsv.laws`` entry point or ``module.path:NAME``). Every :class:`Plan`, wherever it is made
+(the command, ``campaign.yaml`` for ``--resume`` and ``--rerun``, a Dask task's plan key),
+resolves its controllers first (:func:`resolve_controllers`): a ``module.path:NAME`` law is
+imported, and its scenario section ``controller.<name>.*`` known, before any scenario or
+dispersion of the plan is parsed. A Dask worker therefore imports the same modules: a
+``module.path:NAME`` law must be importable there too.
 """
 from __future__ import annotations
 
@@ -20,11 +28,31 @@ import numpy as np
 
 from hsv_bringup import loop as L
 from hsv_bringup.scenario import Scenario, node_configs, scenario_of
+from hsv_controller.law import ControlLaw
+from hsv_controller.registry import get_law
 from hsv_msgs_py import topics as T
 from hsv_msgs_py.config import ConfigError
 from hsv_studies.dispersion import Dispersion, dispersion_of
 
 STATUS_CONFIG = -1     # the drawn scenario was not valid (e.g. no trim): no run, metrics NaN
+
+
+def resolve_controllers(specs: tuple[str, ...] | list[str]) -> tuple[ControlLaw, ...]:
+    """The law of each controller spec, in order (:func:`hsv_controller.registry.get_law`;
+    imports a ``module.path:NAME`` law). ConfigError (one line) for none, a spec that is not
+    a law, or two specs of the same law."""
+    if not specs:
+        raise ConfigError('no controller given: allowed a comma-separated list of laws')
+    laws: list[ControlLaw] = []
+    for spec in specs:
+        law = get_law(spec)                      # LawError (a ConfigError): one line
+        twin = next((s for s, other in zip(specs, laws) if other is law), None)
+        if twin is not None:
+            what = f'{spec} is given twice' if twin == spec else \
+                f'{twin} and {spec} are the same law ({law.name})'
+            raise ConfigError(f'{what}: allowed each law once (every law flies every draw)')
+        laws.append(law)
+    return tuple(laws)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,10 +62,13 @@ class Plan:
     scenario: dict[str, Any]           # the base scenario's mapping, --set overrides applied
     scenario_source: str               # where it came from (shown in reports)
     dispersion: dict[str, Any]         # the dispersion's mapping (validated)
-    controllers: tuple[str, ...]
+    controllers: tuple[str, ...]       # law specs, flown in this order on every draw
     runs: int
     seed: int
     envelope_period_s: float           # the decimated |e| trace keeps the max of each window
+
+    def __post_init__(self) -> None:
+        resolve_controllers(self.controllers)    # before any scenario of the plan is parsed
 
     def to_mapping(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -91,7 +122,7 @@ def run_scenario(plan: Plan, values: dict[str, Any]) -> Scenario:
 
 def loop_params(plan: Plan, values: dict[str, Any], controller: str) -> L.LoopParams:
     c = node_configs(run_scenario(plan, values), controller)
-    return L.compile_loop(c.plant, c.reference, c.eso, c.controller)
+    return L.compile_run(c)
 
 
 def run_values(plan: Plan, values_list: list[dict[str, Any]], threads: int | None = None

@@ -10,8 +10,11 @@
   way reads as one) and the metrics of :mod:`hsv_bringup.metrics`; the best value per column is
   marked, and values within :data:`TIE_REL` of it are marked too (a tie: ``best`` in the JSON
   lists every run that ties); runs outside the model's fit box are marked '†';
+* each run's controller internals, the fields its law declares, with their units (min, max
+  and final value; :mod:`hsv_studies.internals`), for any law;
 * the figures of :mod:`hsv_bringup.figures` (tracking, error, fin, disturbance, adaptation,
-  flight).
+  flight) and ``internals`` (each run's internals, one axes per field, labelled with its
+  unit).
 
 Runs of different scenarios or time spans are compared over the span they all cover, with a
 warning on stderr. The table goes to stdout. A path that is not a readable run bag gives a
@@ -34,14 +37,17 @@ import yaml
 
 from hsv_bag.rosbag2 import BagError, resolve_bag
 from hsv_bag.runbag import SCENARIO_KEY, RunData, load_run
-from hsv_bringup.figures import DPI, FIGURES, Plotted, write_figures  # noqa: F401 (re-export)
+from hsv_bringup.figures import DPI, Plotted, write_figures  # noqa: F401 (re-export)
+from hsv_bringup.figures import FIGURES as RUN_FIGURES
 from hsv_bringup.metrics import COLUMNS, TIE_REL, Metrics, format_table
 from hsv_bringup.results import MissingTopics, label, metrics_of, run_info_of
 from hsv_msgs_py.config import flatten_mapping
 from hsv_msgs_py.status import EXIT_OK, EXIT_PIPE, ArgumentParser, command_error, console_entry
+from hsv_studies import internals as I
 
 # Two spans are "the same" within this (stamps are exact integer ns, seconds are float).
 SPAN_TOL_S = 1e-9
+FIGURES = (*RUN_FIGURES, 'internals')          # every figure a comparison writes
 _NOT_COMPARED = ('name', 'description')       # scenario keys that only label a run
 
 
@@ -190,13 +196,18 @@ def runs_table(runs: list[Compared]) -> str:
     return '\n'.join(rows)
 
 
+def _with_internals(runs: list[Compared]) -> list[tuple[str, RunData, dict[str, Any]]]:
+    return [(c.label, c.run, c.info) for c in runs]
+
+
 def _markdown(runs: list[Compared], span: tuple[float, float], warnings: list[str],
-              table: str) -> str:
+              table: str, internals: dict[str, list[dict]]) -> str:
     lines = ['# Run comparison', '',
              f'Compared over t = {span[0]:g} .. {span[1]:g} s (simulated time).', '',
              runs_table(runs), '',
              f'Metrics (best value per column marked `*`, and every value within '
              f'{100 * TIE_REL:g} % of it: a tie; definitions in docs/metrics.md):', '', table, '']
+    lines += I.markdown(internals, {c.label: str(c.info.get('law', '?')) for c in runs})
     if warnings:
         lines += ['Warnings:', ''] + [f'- {w}' for w in warnings] + ['']
     lines += ['Figures: ' + ', '.join(f'[{n}.png]({n}.png)' for n in FIGURES), '']
@@ -204,7 +215,7 @@ def _markdown(runs: list[Compared], span: tuple[float, float], warnings: list[st
 
 
 def _json(runs: list[Compared], span: tuple[float, float], warnings: list[str],
-          figures: dict[str, Path]) -> dict[str, Any]:
+          figures: dict[str, Path], internals: dict[str, list[dict]]) -> dict[str, Any]:
     return {
         'span_s': list(span),
         'warnings': warnings,
@@ -218,6 +229,7 @@ def _json(runs: list[Compared], span: tuple[float, float], warnings: list[str],
                   {k: _finite_or_none(v) for k, v in c.metrics.as_dict().items()}}
                  for c in runs],
         'best': best_of(runs),
+        'internals': internals,
         'figures': {k: str(v) for k, v in figures.items()},
     }
 
@@ -246,10 +258,12 @@ def compare_runs(bag_paths: Sequence[Path | str], out_dir: Path | str,
              'No run holds the topics the metrics need (see the warnings).')
     plotted = [Plotted(c.label, c.run, float(c.info.get('fin_limit_deg', 30.0))) for c in runs]
     figures, adaptive = write_figures(plotted, out)
-    result = _json(runs, span, warnings, figures)
+    figures['internals'] = I.plot_internals(_with_internals(runs), out)
+    internals = I.summarise(_with_internals(runs))
+    result = _json(runs, span, warnings, figures, internals)
     (out / 'metrics.json').write_text(
         json.dumps(result, indent=2, allow_nan=False, ensure_ascii=False) + '\n')
-    (out / 'metrics.md').write_text(_markdown(runs, span, warnings, table))
+    (out / 'metrics.md').write_text(_markdown(runs, span, warnings, table, internals))
     return result | {'table': table, 'out_dir': str(out), 'adaptation_runs': adaptive}
 
 

@@ -1,14 +1,19 @@
 """Reproduce the paper's comparison and write ``docs/results.md`` with its figures.
 
-``scripts/reproduce.sh [--out-dir docs] [--runs-dir runs/reproduce] [--duration S]
-[--campaign-runs N] [--generations G]``
+``scripts/reproduce.sh [--controller LAWS] [--out-dir docs] [--runs-dir runs/reproduce]
+[--duration S] [--campaign-runs N] [--generations G]``
 
-1. Through the node graph (``hsv-run``), both controllers on the paper's two comparison sets
+``--controller``: the laws compared, comma-separated law specs (a shipped name, an installed
+package's, ``module.path:NAME``); default every shipped law (backstepping, adrc, sliding_mode).
+
+1. Through the node graph (``hsv-run``), every law on the paper's two comparison sets
    (``nominal``; ``disturbed`` = scaled disturbance + mass ×1.2, inertia ×0.8 + abrupt
    reference changes) and on the second set with the paper-literal 2e3 N m amplitude.
 2. With the offline runner (the same code; a test shows its bags equal the node graph's), the
-   ±20 % mass/inertia corners with the scaled disturbance, the ADRC baseline with the gains
-   re-tuned for this vehicle, and the backstepping law's proof-consistent variant.
+   ±20 % mass/inertia corners with the scaled disturbance (every law), the ADRC baseline with
+   the gains re-tuned for this vehicle (the GA table, and the constant gains ``hsv-tune`` found
+   on the nonlinear loop) and the backstepping law's proof-consistent variant (when those laws
+   are compared).
 3. The headline robustness result: a paired campaign of ``--campaign-runs`` draws (1000) of the
    ``paper`` dispersion on ``disturbed`` with the worst-case search (:mod:`hsv_studies.campaign`).
 4. ``compare`` on each set (tables and figures), then the report
@@ -33,11 +38,13 @@ from hsv_bag.runbag import SCENARIO_KEY, load_run
 from hsv_bringup.offline import simulate
 from hsv_bringup.results import metrics_of
 from hsv_bringup.scenario import load_scenario
-from hsv_msgs_py.status import console_entry
+from hsv_controller.registry import SHIPPED
+from hsv_msgs_py.config import ConfigError
+from hsv_msgs_py.status import command_error, console_entry
+from hsv_studies.chunks import resolve_controllers
 from hsv_studies.compare import compare_runs
 from hsv_studies.reproduce_report import (
     CAMPAIGN_FIGURES,
-    CONTROLLERS,
     build_report,
     readme_blocks,
     replace_blocks,
@@ -52,6 +59,8 @@ GRAPH_SETS = {   # name: (scenario, overrides), run through the node graph
 CORNERS = [(m, j) for m in (0.8, 1.2) for j in (0.8, 1.2)]
 VARIANTS = (('ADRC, gains re-tuned by GA for this vehicle', 'adrc',
              ['controller.adrc.gains=tuned']),
+            ('ADRC, constant gains tuned by hsv-tune on the nonlinear loop', 'adrc',
+             ['controller.adrc.gains=retuned']),
             ('backstepping, eq. (25) proof variant abs(χ̇1 − f̂)', 'backstepping',
              ['controller.backstepping.law=proof']))
 
@@ -83,9 +92,10 @@ def _run_offline(scenario: str, overrides: list[str], controller: str, out: Path
     return run.metrics.as_dict()
 
 
-def _run_campaign(out: Path, runs: int, generations: int, duration: float | None) -> dict:
+def _run_campaign(out: Path, laws: list[str], runs: int, generations: int,
+                  duration: float | None) -> dict:
     from hsv_studies import campaign
-    args = ['--scenario', 'disturbed', '--controller', ','.join(CONTROLLERS), '--runs',
+    args = ['--scenario', 'disturbed', '--controller', ','.join(laws), '--runs',
             str(runs), '--dispersion', 'paper', '--seed', '1', '--out', str(out), '--quiet',
             '--worst-case', '--generations', str(generations)]
     if duration is not None:
@@ -97,27 +107,33 @@ def _run_campaign(out: Path, runs: int, generations: int, duration: float | None
     return summary
 
 
-def _graph_sets(runs_dir: Path, out_dir: Path, duration: float | None) -> dict[str, Any]:
+def _graph_sets(runs_dir: Path, out_dir: Path, laws: list[str], duration: float | None
+                ) -> dict[str, Any]:
     bags = {(name, c): _run_graph(scenario, overrides, c, runs_dir / f'{name}-{c}', duration)
-            for name, (scenario, overrides) in GRAPH_SETS.items() for c in CONTROLLERS}
+            for name, (scenario, overrides) in GRAPH_SETS.items() for c in laws}
     sets = {}
     for name in GRAPH_SETS:
-        res = compare_runs([bags[name, c] for c in CONTROLLERS], out_dir / 'figures' / name,
+        res = compare_runs([bags[name, c] for c in laws], out_dir / 'figures' / name,
                            warn=None)
-        runs = {c: load_run(bags[name, c]) for c in CONTROLLERS}
-        sets[name] = {'table': res['table'], 'duration_s': float(runs['adrc'].t_s[-1]),
+        runs = {c: load_run(bags[name, c]) for c in laws}
+        sets[name] = {'table': res['table'], 'duration_s': float(runs[laws[0]].t_s[-1]),
                       'metrics': {c: metrics_of(r).as_dict() for c, r in runs.items()},
-                      'adaptation': _adaptation(bags[name, 'backstepping'])}
+                      'laws': {r['controller']: r['law'] for r in res['runs']},
+                      'adaptation': _adaptation(bags[name, 'backstepping'])
+                      if 'backstepping' in laws else None}
     return sets
 
 
-def _offline_sets(runs_dir: Path, duration: float | None) -> tuple[list[dict], list[dict]]:
+def _offline_sets(runs_dir: Path, laws: list[str], duration: float | None
+                  ) -> tuple[list[dict], list[dict]]:
     corners = [{'mass': m, 'inertia': j, 'controller': c, 'metrics': _run_offline(
         'disturbed', [f'name=corner_m{m}_j{j}', f'plant.mass_scale={m}',
                       f'plant.inertia_scale={j}'], c, runs_dir / f'corner_m{m}_j{j}-{c}',
-        duration)} for m, j in CORNERS for c in CONTROLLERS]
+        duration)} for m, j in CORNERS for c in laws]
     variants = []
     for label, c, overrides in VARIANTS:
+        if c not in laws:
+            continue
         for scenario in ('nominal', 'disturbed'):
             tag = f'{c}-{overrides[0].split("=")[1]}-{scenario}'
             variants.append({'label': label, 'scenario': scenario, 'metrics': _run_offline(
@@ -143,6 +159,9 @@ def _adaptation(run_bag: Path) -> dict[str, float]:
 def build_parser() -> argparse.ArgumentParser:
     from hsv_msgs_py.status import ArgumentParser
     ap = ArgumentParser(prog='reproduce', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--controller', default=','.join(SHIPPED), metavar='LAWS',
+                    help='comma-separated laws compared on the same sets and draws (default '
+                         f'{",".join(SHIPPED)}; any law spec, e.g. module.path:NAME)')
     ap.add_argument('--out-dir', default='docs', help='where results.md and figures/ go')
     ap.add_argument('--runs-dir', default='runs/reproduce', help='where the run bags go')
     ap.add_argument('--duration', type=float, default=None, help='shorten every run (tests)')
@@ -156,23 +175,32 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    laws = [c.strip() for c in args.controller.split(',') if c.strip()]
+    try:
+        resolve_controllers(laws)
+    except ConfigError as exc:
+        return command_error('reproduce', f'--controller {args.controller}: {exc}')
     out_dir, runs_dir = Path(args.out_dir), Path(args.runs_dir)
     if runs_dir.exists():
         shutil.rmtree(runs_dir)
     (out_dir / 'figures' / 'campaign').mkdir(parents=True, exist_ok=True)
     _say('node-graph runs')
-    sets = _graph_sets(runs_dir, out_dir, args.duration)
-    corners, variants = _offline_sets(runs_dir, args.duration)
-    campaign = _run_campaign(runs_dir / 'campaign', args.campaign_runs, args.generations,
+    sets = _graph_sets(runs_dir, out_dir, laws, args.duration)
+    corners, variants = _offline_sets(runs_dir, laws, args.duration)
+    campaign = _run_campaign(runs_dir / 'campaign', laws, args.campaign_runs, args.generations,
                              args.duration)
     for f in CAMPAIGN_FIGURES:
         shutil.copy(runs_dir / 'campaign' / 'figures' / f'{f}.png',
                     out_dir / 'figures' / 'campaign' / f'{f}.png')
     cmd = 'scripts/reproduce.sh' + (f' --duration {args.duration:g}' if args.duration else '') \
-        + (f' --campaign-runs {args.campaign_runs}' if args.campaign_runs != 1000 else '')
-    (out_dir / 'results.md').write_text(build_report(sets, corners, variants, campaign, cmd))
+        + (f' --campaign-runs {args.campaign_runs}' if args.campaign_runs != 1000 else '') \
+        + (f' --controller {",".join(laws)}' if laws != list(SHIPPED) else '')
+    described = sets['nominal']['laws']
+    (out_dir / 'results.md').write_text(build_report(sets, corners, variants, campaign, cmd,
+                                                     described))
     (out_dir / 'results.json').write_text(json.dumps(
-        {'sets': {k: v['metrics'] for k, v in sets.items()}, 'dispersion': corners,
+        {'laws': described, 'sets': {k: v['metrics'] for k, v in sets.items()},
+         'dispersion': corners,
          'variants': variants, 'adaptation': {k: v['adaptation'] for k, v in sets.items()},
          'campaign': {k: campaign[k] for k in ('runs', 'controllers', 'paired', 'worst_case',
                                                'timing') if k in campaign}},

@@ -8,15 +8,16 @@ re-run's metrics are compared with a row exactly). Columns:
 column              unit        meaning
 ==================  ==========  =============================================================
 run                 -           run index k (0 .. runs-1)
-controller          -           control law
+controller          -           the law's spec as given to --controller
 seed                -           the campaign seed s; run k's draw comes from
                                 SeedSequence(s, spawn_key=(k,)) (docs/campaigns.md)
 <scenario key>      key's unit  one column per dispersed key: the value drawn (e.g.
                                 plant.mass_scale [-], plant.disturbance_phase_rad [rad])
-status              -           0 ok; the loop's status bits when it broke down (NaN state,
-                                V <= 0, outside the atmosphere table); -1 the drawn scenario
-                                was not valid (see ``error``)
-failed              0/1         broke down, or max |e| > FAILURE_ERROR_DEG (5 deg)
+status              -           0 ok; the loop's status when it stopped (the plant's bits: NaN
+                                state, V <= 0, outside the atmosphere table; the observer's
+                                shifted by 8; 65536 = STATUS_LAW_NONFINITE, the law returned
+                                NaN or inf); -1 the drawn scenario was not valid
+failed              0/1         status != 0, or max |e| > FAILURE_ERROR_DEG (5 deg)
 valid               0/1         the true state stayed inside the winged-cone fit box
 outside_fit_box     -           which bounds were crossed and when ('' when valid)
 t_end_s             s           time of the last complete sample
@@ -24,7 +25,11 @@ rms_err_deg ...     see the single-run table (docs/metrics.md): rms_err_deg [deg
                     max_err_deg [deg], iae_deg_s [deg s], ise_deg2_s [deg² s], itae_deg_s2
                     [deg s²], energy_deg2_s [deg² s], fin_tv_deg [deg], sat_duty [-],
                     fhat_err_rms [rad/s²]
-error               -           why a run has status -1 ('' otherwise)
+error               -           why a run has a non-zero status, one line: the drawn
+                                scenario's error (status -1), or where and why the loop
+                                stopped, as the offline runner says it (e.g. 'the loop stopped
+                                after t = 0.99 s: law campaign_nan returned a non-finite fin
+                                command at t = 1.00 s'); '' otherwise
 ==================  ==========  =============================================================
 """
 from __future__ import annotations

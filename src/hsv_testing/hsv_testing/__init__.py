@@ -13,7 +13,13 @@ tests too (a law or a node of yours checked the way ours are).
                               :func:`~hsv_testing.launch.launch_fixture`)
 * :mod:`hsv_testing.printed`  computed values against printed ones (within half a unit of the
                               last digit)
+* :mod:`hsv_testing.laws`     conformance of a control law: kernel against ``.py_func``, the
+                              signature, the output, bad parameters refused, one sample through
+                              the controller node (:func:`~hsv_testing.laws.check_law`,
+                              docs/own-law.md)
 
-This package imports none of the project's packages (rclpy only inside the probe), so every
-package's tests can depend on it without a cycle.
+This package depends on none of the project's packages (rclpy only inside the probe), so every
+package's tests can depend on it without a cycle. :mod:`hsv_testing.laws` alone imports
+hsv_controller and hsv_msgs_py, when a check runs: it is given a law of theirs, so its caller
+has them.
 """

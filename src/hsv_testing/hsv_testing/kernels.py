@@ -37,6 +37,8 @@ __all__ = ['leaf_difference', 'result_difference', 'kernels_of', 'case_registry'
 def leaf_difference(a: Any, b: Any) -> float:
     """|a − b| / max(1, |a|, |b|) for numbers (relative above 1, absolute below); NaN equals NaN
     and equal infinities agree; anything else that differs is inf."""
+    if a is b:
+        return 0.0                     # one object (e.g. the same law kernel in both)
     a_bool, b_bool = isinstance(a, (bool, np.bool_)), isinstance(b, (bool, np.bool_))
     if a_bool or b_bool:
         return 0.0 if a_bool and b_bool and bool(a) == bool(b) else math.inf
@@ -90,12 +92,16 @@ def assert_compiled_equals_py_func(module: ModuleType, name: str, inputs: list,
                                    tol: float = 0.0) -> float:
     """Run kernel ``name`` of ``module`` compiled and as its ``.py_func`` on every input
     ``(label, args[, check])``; AssertionError on a difference above ``tol`` or a failed
-    check. Returns the largest difference (0.0 when they agree bit for bit)."""
+    check. Returns the largest difference (0.0 when they agree bit for bit). Each side gets
+    its own copy of ``args``, and the arguments are compared after the call too: a kernel that
+    updates an array in place (a law's state and internals) is checked on what it wrote."""
+    import copy
     kernel = getattr(module, name)
     worst = 0.0
     for label, args, *check in inputs:
-        compiled = kernel(*args)
-        d = result_difference(compiled, kernel.py_func(*args))
+        args_c, args_p = copy.deepcopy(args), copy.deepcopy(args)
+        compiled = kernel(*args_c)
+        d = result_difference((compiled, args_c), (kernel.py_func(*args_p), args_p))
         assert d <= tol, f'{name}, {label}: compiled and py_func differ by {d!r}'
         if check and check[0] is not None:
             check[0](compiled)
