@@ -6,7 +6,8 @@ transition (deactivate, cleanup, configure, activate) works through ``~/change_s
 flying, one on standby) equals, byte for byte, the offline run with the same switch; the
 offline hand-over is, before the switch, bit for bit the run of the first law alone, and after
 it the second law's internals take over the named vector; the run record holds the switch and
-the report gives the fin jump; bad hand-overs are one line, exit 2, nothing written.
+the report gives the fin jump; a campaign takes the key and its rows equal the offline runs;
+bad hand-overs are one line, exit 2, nothing written.
 """
 import subprocess
 import sys
@@ -120,3 +121,20 @@ def test_bad_hand_over_is_one_line(tmp_path, args, expected):
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and expected in lines[0], proc.stderr
     assert not out.exists()
+
+
+def test_a_campaign_takes_the_hand_over_and_its_rows_equal_the_offline_runs():
+    from hsv_studies.campaign_plan import make_plan
+    from hsv_studies.chunks import chunk_metrics, run_chunk, run_scenario
+    plan = make_plan('disturbed', [f'duration_s={DURATION_S}', SWITCH], ['backstepping'], 3,
+                     'paper', 1)
+    out = run_chunk(plan.key(), [0, 1, 2])
+    rows = chunk_metrics(plan, out)[0]
+    for i, draw in enumerate(out['draws']):
+        run = run_trace(run_scenario(plan, draw), 'backstepping')
+        assert run.info['switch'][0]['sample'] == SWITCH_K
+        assert rows[i] == run.metrics                    # the batch engine = the offline run
+    no_switch = make_plan('disturbed', [f'duration_s={DURATION_S}'], ['backstepping'], 3,
+                          'paper', 1)
+    plain = chunk_metrics(no_switch, run_chunk(no_switch.key(), [0, 1, 2]))[0]
+    assert all(a.rms_err_deg != b.rms_err_deg for a, b in zip(rows, plain))   # it took effect
