@@ -121,14 +121,7 @@ class ExternalGraphRun(GraphRun):
         seen, started, ext_gone = 0, False, None
         while True:
             stop_signals.check()
-            rc = recorder.returncode
-            if rc is not None:
-                recorder.finish()
-            for rec in recorder.status[seen:]:
-                self.on_status(rec)
-                if rec['kind'] == 'progress':
-                    self.sample_cpu(sup, rec)
-            seen = len(recorder.status)
+            rc, seen = self.read_status(sup, recorder, seen)
             if rc is not None:
                 self.external_exit = ext.returncode
                 if rc == 0:

@@ -219,19 +219,24 @@ class GraphRun:
             sup.close()
         return self.finish(code)
 
+    def read_status(self, sup: Any, recorder: Any, seen: int) -> tuple[int | None, int]:
+        """(the recorder's exit code or None, status lines handled): handle the recorder's
+        new status lines (all of them once it has exited)."""
+        rc = recorder.returncode
+        if rc is not None:
+            recorder.finish()              # read its last status lines too
+        for rec in recorder.status[seen:]:
+            self.on_status(rec)
+            if rec['kind'] == 'progress':
+                self.sample_cpu(sup, rec)
+        return rc, len(recorder.status)
+
     def watch(self, sup: Any) -> int:
         recorder = sup.processes[T.RECORDER_ROLE]
         seen = 0
         while True:
             stop_signals.check()
-            rc = recorder.returncode
-            if rc is not None:
-                recorder.finish()          # read its last status lines too
-            for rec in recorder.status[seen:]:
-                self.on_status(rec)
-                if rec['kind'] == 'progress':
-                    self.sample_cpu(sup, rec)
-            seen = len(recorder.status)
+            rc, seen = self.read_status(sup, recorder, seen)
             if rc is not None:
                 if rc == 0:
                     return 0
