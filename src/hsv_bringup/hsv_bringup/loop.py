@@ -32,6 +32,7 @@ from hsv_bringup.metrics import (
     metrics_init,
     true_lumped_disturbance,
 )
+from hsv_controller.kernels import hand_overs_done
 from hsv_controller.law import LawInputs
 from hsv_eso import kernels as EK
 from hsv_eso.kernels import EsoGains, EsoState
@@ -137,11 +138,7 @@ def law_work(lp):
 @njit(inline='always')
 def first_law_flies(lp, k):
     """True when the run's own law flies sample k (it alternates at each switch step)."""
-    n = 0
-    for j in range(lp.switch_steps.shape[0]):
-        if lp.switch_steps[j] <= k:
-            n += 1
-    return n % 2 == 0
+    return hand_overs_done(lp.switch_steps, k) % 2 == 0
 
 
 # -- the trace row of a sample: one writer per topic, each in its message's payload order ---

@@ -148,14 +148,15 @@ class ControllerCore:
         self.starts_active = bool(getattr(cfg, 'starts_active', True))
         self.switch_steps = tuple(switch_step(t, self.period_ns)
                                   for t in getattr(cfg, 'switch_at_s', ()))
+        self._switch_steps = np.array(self.switch_steps, dtype=np.int64)
         n_peer = len(get_law(peer).fields) if peer else 0
         self._offset = 0 if self.starts_active else n_peer
         self._blank = (math.nan,) * (len(self.fields) - len(self.law.fields))
 
     def flies(self, k: int) -> bool:
         """True when this core's law flies sample k (the schedule of ``switch_at_s``)."""
-        toggles = sum(1 for s in self.switch_steps if s <= k)
-        return self.starts_active == (toggles % 2 == 0)
+        from hsv_controller.kernels import hand_overs_done
+        return self.starts_active == (hand_overs_done(self._switch_steps, k) % 2 == 0)
 
     def describe(self) -> str:
         return self._describe

@@ -171,6 +171,17 @@ def adrc_command(p, t_s, phi_r, phi_r_dot, x1, x2, f_hat, b0):
 
 
 @njit(inline='always')
+def hand_overs_done(switch_steps, k):
+    """How many hand-overs have taken effect by sample k (``switch_steps`` increasing): the
+    law flying at k is the first one when this is even. The node and the compiled loop both."""
+    n = 0
+    for j in range(switch_steps.shape[0]):
+        if switch_steps[j] <= k:
+            n += 1
+    return n
+
+
+@njit(inline='always')
 def feedback_states(estimated, u):
     """(x1, x2) of a law: the ESO's x̂1, x̂2 (``estimated`` non-zero) or the measured φ, ω."""
     if estimated != 0.0:

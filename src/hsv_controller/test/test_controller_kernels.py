@@ -211,6 +211,13 @@ def _():
     return [(str(x), (x,), None) for x in (-INF, -3.0, -1.0, -0.25, 0.0, 0.25, 1.0, 3.0, INF)]
 
 
+@cases('hand_overs_done')
+def _():
+    steps = np.array([10, 20], dtype=np.int64)
+    return [(f'k = {k}', (steps, k), None) for k in (0, 9, 10, 19, 20, 30)] + [
+        ('no hand-over', (np.zeros(0, dtype=np.int64), 5), None)]
+
+
 @cases('feedback_states')
 def _():
     return [(f'estimated {e}', (e, u), None) for e in (0.0, 1.0) for u in _inputs()[:2]]
