@@ -10,7 +10,8 @@ machines are shared and noisy); every ratio is of two figures of this run. Secti
    wall time over a 10 s run, the batch engine over all cores against one core (parallel
    efficiency), the ADRC tuning, the kernels' first compile and a node's start-up;
 2. campaigns: 1000 paired draws x 2 laws of the scenario in-process, and on a Dask cluster
-   (scheduler + 2 workers on 127.0.0.1) the throughput and overhead per chunk; bytes kept a run;
+   (scripts/bench_dask.py: scheduler + 2 workers on 127.0.0.1) the throughput against
+   in-process, the overhead per chunk and the implied scaling; bytes kept a run;
 3. node graph: per configuration (default; /clock at 10 Hz; 10 Hz and the
    recorder without true state and internals) the whole run, the loop, the step time against
    its CPU bound (deliveries a step x CPU per delivery / cores, from the round trips of a
@@ -19,7 +20,9 @@ machines are shared and noisy); every ratio is of two figures of this run. Secti
 4. laws and interface (scripts/bench_laws.py): the loop kernel's µs a step of every shipped law
    and of the example package's law, and the law interface against the hard-wired loop before it;
 5. external campaigns (scripts/bench_external.py): node-graph runs per minute of a campaign with
-   an external controller node, with --graph-jobs 1 and 2.
+   an external controller node, with --graph-jobs 1 and 2;
+6. scale (scripts/bench_scale.py, only with ``--only scale``): campaigns of 1 000, 10 000 and
+   100 000 draws x 2 laws, the whole command's wall time and peak RSS.
 
 Every duration, rate and count is the scenario's (or this script's parameter below); the node
 graph's figures are read from the run's ``metrics.json`` (its ``timing``).
@@ -43,16 +46,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 PY = sys.executable
 REPEAT = 3
 SECTIONS = ('loop', 'writer', 'campaign', 'dask', 'graph', 'laws', 'interface',  # --only;
-            'external')
-# writer: part of loop; laws, interface: scripts/bench_laws.py; external: bench_external.py
+            'profile', 'external', 'scale')
+# writer: part of loop; laws, interface: scripts/bench_laws.py; profile: bench_profile.py;
+# external: bench_external.py;
+# scale: bench_scale.py (about 30 min: run only when named, as writer alone)
 LOOP_SCENARIO = 'disturbed'         # sections 1 and 2 (the campaigns' default scenario)
 GRAPH_SCENARIO = 'nominal'          # section 3: hsv-run's default scenario and controller
 COMMAND_DURATIONS_S = (10.0, 1500.0)   # hsv-simulate: a short and a long run
 BATCH_RUNS = 200
 CAMPAIGN_RUNS = 1000
-DASK_RUNS = 400
 PACING_DURATION_S = 10.0
-SCHEDULER_START_S = 60.0            # the Dask scheduler writes its address file within this
 KERNEL_US_REFERENCE = 0.5           # µs a loop step (README, Speed) when section 1 is not run
 
 
@@ -344,48 +347,9 @@ def campaign_section(n: int, kernel_us: float, steps: int) -> None:
 
 
 def dask_section(n: int) -> None:
-    from hsv_bringup.supervisor import Supervisor
-    with tempfile.TemporaryDirectory() as tmp, Supervisor(log_dir=Path(tmp)) as sup:
-        sched = Path(tmp) / 's.json'
-        scheduler = sup.start('scheduler', [PY, '-m', 'distributed.cli.dask_scheduler',
-                                            '--host', '127.0.0.1', '--port', '0',
-                                            '--dashboard-address', '127.0.0.1:0',
-                                            '--scheduler-file', str(sched)])
-        deadline = time.monotonic() + SCHEDULER_START_S
-        while not sched.exists():       # the scheduler writes its address once it listens
-            if scheduler.returncode is not None or time.monotonic() > deadline:
-                raise SystemExit(f'bench.py: error: the Dask scheduler wrote no address file '
-                                 f'within {SCHEDULER_START_S:g} s (exit code '
-                                 f'{scheduler.returncode}); its last lines: '
-                                 + ' | '.join(scheduler.lines()[-3:]))
-            time.sleep(0.1)
-        address = json.loads(sched.read_text())['address']
-        for i in range(2):
-            sup.start(f'w{i}', [PY, '-m', 'distributed.cli.dask_worker', address, '--nthreads',
-                                '1', '--no-nanny', '--host', '127.0.0.1', '--dashboard-address',
-                                '127.0.0.1:0'])
-        from distributed import Client
-        with Client(address) as c:
-            c.wait_for_workers(2)
-
-        def run(extra: list[str], chunk: int) -> float:
-            with tempfile.TemporaryDirectory() as out:
-                t0 = time.perf_counter()
-                subprocess.run([PY, '-m', 'hsv_studies.campaign', '--runs', str(DASK_RUNS),
-                                '--quiet', '--no-figures', '--chunk-runs', str(chunk), '--out',
-                                f'{out}/c', *extra], check=True, capture_output=True)
-                return time.perf_counter() - t0
-        run(['--scheduler', address], 50)                      # workers load the kernels
-        local = repeat(lambda: run([], 50), n)
-        for chunk in (50, 10):
-            remote = repeat(lambda c=chunk: run(['--scheduler', address], c), n)
-            chunks = -(-DASK_RUNS // chunk)
-            over = [(r - statistics.median(local)) / chunks for r in remote]
-            say(f'Dask, 2 workers x 1 thread on 127.0.0.1, {DASK_RUNS} draws in chunks of '
-                f'{chunk}: '
-                f'{stats(remote)} s against {stats(local)} s in-process '
-                f'(throughput ratio {stats([statistics.median(local) / r for r in remote])}); '
-                f'overhead a chunk {stats([1e3 * o for o in over])} ms')
+    """A Dask cluster here against in-process on the same cores (scripts/bench_dask.py)."""
+    from bench_dask import dask_section as run
+    run(n)
 
 
 # -- 3. node graph ----------------------------------------------------------------------------
@@ -488,14 +452,14 @@ def main() -> int:
     ap = ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--repeat', type=int, default=REPEAT, help='repeats of each figure (3)')
     ap.add_argument('--only', default='', help='comma-separated sections: loop,campaign,dask,'
-                    'graph,laws,interface,external (default all); writer: the bag-writer part '
-                    'of loop alone')
+                    'graph,laws,interface,profile,external (default all); writer: the bag-writer '
+                    'part of loop alone; scale: campaigns of 10^3..10^5 draws (only when named)')
     args = ap.parse_args()
     only = {x.strip() for x in args.only.split(',') if x.strip()}
     unknown = sorted(only - set(SECTIONS))
     if unknown:
         ap.error(f'--only {unknown[0]!r} is not a section: allowed {", ".join(SECTIONS)}')
-    only = only or set(SECTIONS) - {'writer'}
+    only = only or set(SECTIONS) - {'writer', 'scale'}
     n = args.repeat
     say(f'# scripts/bench.sh: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at '
         f'start, each figure {n}x as min / median')
@@ -526,9 +490,15 @@ def main() -> int:
     if 'interface' in only:
         from bench_laws import interface_section
         interface_section(n)
+    if 'profile' in only:
+        from bench_profile import profile_section
+        profile_section(LOOP_SCENARIO, 'backstepping')
     if 'external' in only:
         from bench_external import external_section
         external_section(n)
+    if 'scale' in only:
+        from bench_scale import scale_section
+        scale_section(n)
     say(f'\nload average at the end {os.getloadavg()[0]:.2f}')
     return 0
 

@@ -50,6 +50,11 @@ CAMPAIGN_LAWS = ('backstepping', 'adrc')       # the laws the hard-wired loop ha
 KERNEL_CALLS = 10              # run_loop calls a figure (one call is ~7 ms: too short alone)
 PD_PACKAGE = REPO / 'examples' / 'pd_law'
 INTERFACE_TARGET = 0.05        # issue 19: the interface costs at most 5 % of the throughput
+WORST_CASE_RUNS = 100          # the campaign whose worst draws seed the search (DE, 25 gens)
+LARGE_RUNS = 5000              # 10 000 paired loops: the new code only, once
+PER_CORE_TARGET = 0.9          # issue 20: campaign loops/s >= 0.9 of run_loop's x cores
+KERNEL_TARGET = 0.64           # issue 20: loop kernel µs a step <= 0.64 of today's main
+WALL_TARGET = 0.4              # issue 20: 2000 paired loops in <= 0.4 of today's wall time
 PROBE_PREFIX = 'PROBE '
 
 
@@ -184,20 +189,27 @@ def check_code(env: dict[str, str], tree: Path, old: bool) -> None:
                          f'{wrong[0]}, not a file under {root}')
 
 
-def campaign(env: dict[str, str], out: Path, runs: int, threads: int) -> dict[str, float]:
-    """One campaign command: its whole wall time, the engine's (summary.json timing) and the
-    CPU time (user + system) of the command."""
+def campaign(env: dict[str, str], out: Path, runs: int, threads: int,
+             extra: tuple[str, ...] = ()) -> dict[str, float]:
+    """One campaign command: its whole wall time, the engine's (summary.json timing), the CPU
+    time (user + system) of the command, and with ``--worst-case`` in ``extra`` each law's
+    search wall time (``worst_<law>_s``)."""
     cmd = [sys.executable, '-m', 'hsv_studies.campaign', '--scenario', SCENARIO,
            '--dispersion', DISPERSION, '--seed', str(SEED), '--runs', str(runs),
            '--controller', ','.join(CAMPAIGN_LAWS), '--threads', str(threads), '--quiet',
-           '--no-figures', '--out', str(out)]
+           '--no-figures', '--out', str(out), *extra]
     r0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
     _run(cmd, env=env, cwd=out.parent)
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    timing = json.loads((out / 'summary.json').read_text())['timing']
-    return {'wall_s': wall, 'engine_s': timing['wall_s'], 'loops': timing['loops'],
-            'cpu_s': r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime}
+    summary = json.loads((out / 'summary.json').read_text())
+    timing = summary['timing']
+    got = {'wall_s': wall, 'engine_s': timing['wall_s'], 'loops': timing['loops'],
+           'cpu_s': r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime}
+    for law, wc in (summary.get('worst_case') or {}).items():
+        got[f'worst_{law}_s'] = wc['wall_s']
+        got[f'worst_{law}_runs'] = wc['evaluations']
+    return got
 
 
 def probe(env: dict[str, str], cwd: Path, rounds: int = 1) -> dict:
@@ -271,11 +283,20 @@ def interface_section(n: int) -> None:
                 for m, law in itertools.product(('us', 'cpu_us'), CAMPAIGN_LAWS):
                     kern[name][m][law].extend(got[m][law])
         equal = same_values(tmp / f'old-{n - 1}' / 'runs.csv', tmp / f'new-{n - 1}' / 'runs.csv')
+        worst: dict[str, list[dict[str, float]]] = {'old': [], 'new': []}
+        for i in range(n):                         # the worst-case search (DE), both codes
+            for name in (('old', 'new') if i % 2 == 0 else ('new', 'old')):
+                out = tmp / f'worst-{name}-{i}'
+                worst[name].append(campaign(envs[name], out, WORST_CASE_RUNS, threads,
+                                            ('--worst-case',)))
+                shutil.rmtree(out)
+        big = campaign(envs['new'], tmp / 'big', LARGE_RUNS, threads)
     finally:
         subprocess.run([*git, 'worktree', 'remove', '--force', str(tree)], capture_output=True)
         subprocess.run([*git, 'worktree', 'prune'], capture_output=True)
         shutil.rmtree(tmp, ignore_errors=True)
     report_interface(runs, threads, warm_s, camp, kern, equal)
+    report_speed(threads, camp, kern, worst, big)
 
 
 def _pair(old: list[float], new: list[float], unit: str) -> tuple[str, float]:
@@ -307,6 +328,58 @@ def report_interface(runs: int, threads: int, warm_s: float, camp: dict, kern: d
         _say(f'  loop kernel alone, {law:<12} {wall}')
         _say(f'  {"":<31} CPU {cpu}')
     _say(f'  runs.csv old against new (last round): {equal}')
+
+
+def report_speed(threads: int, camp: dict, kern: dict, worst: dict, big: dict) -> None:
+    """Issue 20's figures from the same rounds: the campaign's throughput per core against the
+    loop kernel's, the kernel and the 2000-loop campaign against today's main (the worktree:
+    the figures of the issue were measured on it), the kernel bound beside each campaign, the
+    10 000-loop campaign's scaling and the worst-case search."""
+    steps = _scenario_steps()
+    loops = camp['new'][0]['loops']
+
+    def kernel_loop_s(name: str, i: int) -> float:     # one loop of the campaign's mix [s]
+        return statistics.mean(kern[name]['us'][law][i] for law in CAMPAIGN_LAWS) * 1e-6 * steps
+    _say(f'\n## speed (issue 20) against today\'s main ({HARDWIRED_COMMIT}), same rounds, '
+         f'{threads} cores')
+    for name in ('old', 'new'):
+        bound = [loops * kernel_loop_s(name, i) / threads for i in range(len(camp[name]))]
+        per_core = [b / r['engine_s'] for b, r in zip(bound, camp[name])]
+        per_core_whole = [b / r['wall_s'] for b, r in zip(bound, camp[name])]
+        cpu = [statistics.mean(kern[name]['cpu_us'][law][i] for law in CAMPAIGN_LAWS) * 1e-6
+               * steps * loops / r['cpu_s'] for i, r in enumerate(camp[name])]
+        _say(f'  {name}: {loops} paired loops, engine {_stats([r["engine_s"] for r in camp[name]])}'
+             f' s, whole command {_stats([r["wall_s"] for r in camp[name]])} s; kernel bound '
+             f'(loops x µs a step x steps / cores) {_stats(bound)} s; campaign loops/s against '
+             f'run_loop\'s x {threads} cores: engine {_stats(per_core)}, whole command '
+             f'{_stats(per_core_whole)} (target >= {PER_CORE_TARGET:g}); in CPU time (the '
+             f'kernel\'s CPU a loop over the whole command\'s, robust to a shared machine) '
+             f'{_stats(cpu)}')
+    text, _ = _pair([r['wall_s'] for r in camp['old']], [r['wall_s'] for r in camp['new']], 's')
+    _say(f'  {loops} paired loops, whole command: {text} (target <= {WALL_TARGET:g})')
+    for law in CAMPAIGN_LAWS:
+        text, _ = _pair(kern['old']['cpu_us'][law], kern['new']['cpu_us'][law], 'µs/step')
+        _say(f'  loop kernel CPU, {law:<12} {text} (target <= {KERNEL_TARGET:g})')
+    small = statistics.median(r['engine_s'] for r in camp['new'])
+    big_bound = big['loops'] * statistics.mean(
+        min(kern['new']['us'][law]) for law in CAMPAIGN_LAWS) * 1e-6 * steps / threads
+    _say(f'  new: {big["loops"]} paired loops (once): engine {big["engine_s"]:.1f} s, whole '
+         f'{big["wall_s"]:.1f} s; kernel bound {big_bound:.1f} s; engine / ({big["loops"]} / '
+         f'{loops} x the {loops}-loop engine median) = '
+         f'{big["engine_s"] / (big["loops"] / loops * small):.3f} (1: linear)')
+    for law in CAMPAIGN_LAWS:
+        key = f'worst_{law}_s'
+        text, _ = _pair([r[key] for r in worst['old']], [r[key] for r in worst['new']], 's')
+        _say(f'  worst-case search {law} ({worst["new"][0][f"worst_{law}_runs"]} runs, DE): '
+             f'{text}')
+
+
+def _scenario_steps() -> int:
+    """Samples of a run of the bench's scenario."""
+    from bench import steps_of
+
+    from hsv_bringup.scenario import load_scenario
+    return steps_of(load_scenario(SCENARIO))
 
 
 def main() -> int:

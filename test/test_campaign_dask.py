@@ -2,7 +2,10 @@
 
 The table of a campaign run on the cluster equals the in-process campaign's bit for bit, with
 other chunk sizes and one thread per task; a worker killed mid-campaign changes nothing (Dask
-reschedules its task). The scheduler and workers listen on 127.0.0.1 only.
+reschedules its task). The plan goes to each worker once (a worker plugin), also to one that
+joins mid-campaign, never in a chunk's message; Ctrl-C keeps the chunks done, removes the plan
+from the cluster, and the printed command continues to the same table. The scheduler and
+workers listen on 127.0.0.1 only.
 """
 import json
 import os
@@ -12,10 +15,14 @@ import sys
 import time
 from pathlib import Path
 
+import cloudpickle
 import pytest
 
 from hsv_bringup.supervisor import Supervisor
 
+# The helpers below run on the scheduler and the workers, where this module is not
+# importable: Dask sends them by value.
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
 DASK = [sys.executable, '-m', 'distributed.cli.dask_scheduler']
 WORKER = [sys.executable, '-m', 'distributed.cli.dask_worker']
 pytestmark = pytest.mark.slow
@@ -104,6 +111,153 @@ def test_cluster_table_equals_the_in_process_table(cluster, tmp_path):
                 == (tmp_path / 'local' / 'runs.csv').read_bytes())
     summary = json.loads((tmp_path / 'dask3' / 'summary.json').read_text())
     assert summary['timing']['executor'] == f'Dask {cluster["address"]}'
+
+
+def _plan(runs, duration='4.0'):
+    from hsv_studies.campaign_plan import make_plan
+    return make_plan('disturbed', [f'duration_s={duration}'], ['backstepping', 'adrc'], runs,
+                     'paper', 1)
+
+
+def _what_carries(dask_scheduler, needle):
+    """On the scheduler: which of what it sends to workers carries ``needle``: the name of each
+    worker plugin, and key -> (carries it, its dependencies) of each task it holds (both
+    pickled as they are sent)."""
+    from distributed.protocol.pickle import dumps
+
+    def carries(obj):
+        return needle in (obj if isinstance(obj, bytes) else dumps(obj))
+    return {'plugins': sorted(n for n, p in dask_scheduler.worker_plugins.items() if carries(p)),
+            'tasks': {str(k): (carries(ts.run_spec), sorted(str(d.key) for d in ts.dependencies))
+                      for k, ts in dask_scheduler.tasks.items() if ts.run_spec is not None}}
+
+
+def _plans_held(dask_worker):
+    """On a worker: the plan plugins installed there."""
+    return sorted(n for n in dask_worker.plugins if n.startswith('hsv-plan-'))
+
+
+def _executed(dask_worker):
+    return dask_worker.state.executed_count
+
+
+def test_the_plan_goes_to_each_worker_once_not_with_each_chunk(cluster):
+    """No chunk's message carries the plan (only its plugin's name): the plan is in one
+    worker plugin, installed on each worker, removed when the campaign ends."""
+    import numpy as np
+
+    from hsv_studies.campaign_exec import connect, run_dask, split
+    from hsv_studies.chunks import run_chunk
+    plan = _plan(24)
+    seen, results = {}, []
+    with connect(cluster['address']) as client:
+        assert len(client.scheduler_info()['workers']) == 2
+
+        def on_result(res):
+            results.append(res)
+            if len(results) == 1:      # every chunk is on the scheduler (each chunk is
+                                       # released once saved, this one after this call)
+                seen.update(client.run_on_scheduler(_what_carries, needle=plan.key().encode()))
+                seen['workers'] = client.run(_plans_held)
+        run_dask(plan, split(list(range(24)), 2), on_result, client)
+        after = client.run_on_scheduler(_what_carries, needle=plan.key().encode())
+        held_after = client.run(_plans_held)
+    assert [k for k, (carries, _) in seen['tasks'].items() if carries] == []
+    chunks = {k: v for k, v in seen['tasks'].items() if k.startswith('run_chunk_of-')}
+    assert len(chunks) == 12
+    assert all(deps == [] for _, deps in chunks.values())      # placed as independent tasks
+    (name,) = seen['plugins']
+    assert name.startswith('hsv-plan-')
+    assert list(seen['workers'].values()) == [[name], [name]]
+    assert after['plugins'] == [] and list(held_after.values()) == [[], []]
+    for res in results:                            # the same numbers as in this process
+        here = run_chunk(plan.key(), [int(k) for k in res['runs']], 1)
+        for field in ('acc', 'status', 'done', 'env'):
+            assert np.array_equal(res[field], here[field], equal_nan=True), field
+
+
+class _Enough(Exception):
+    pass
+
+
+def test_a_worker_that_joins_later_gets_the_plan(tmp_path):
+    """One worker runs a campaign; a second one, started after its first chunk, gets the plan
+    as it joins and runs chunks too; the plan is removed when the campaign stops."""
+    from distributed import Client
+
+    from hsv_studies.campaign_exec import connect, run_dask, split
+    plan = _plan(600, '150.0')      # some 20 s of chunks for the first worker alone
+    args = ['--nthreads', '1', '--no-nanny', '--host', '127.0.0.1', '--dashboard-address',
+            '127.0.0.1:0']
+    with Supervisor(log_dir=tmp_path) as sup:
+        sched_file = tmp_path / 'scheduler.json'
+        sup.start('scheduler', [*DASK, '--host', '127.0.0.1', '--port', '0',
+                                '--dashboard-address', '127.0.0.1:0',
+                                '--scheduler-file', str(sched_file)])
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())['address']
+        sup.start('first', [*WORKER, address, *args, '--name', 'first'])
+        with Client(address, timeout='30s') as c:
+            c.wait_for_workers(1, timeout=60)
+        seen, names = {}, {}
+        with connect(address) as client:
+            def on_result(res):
+                if not seen:
+                    seen.update(client.run_on_scheduler(_what_carries,
+                                                        needle=plan.key().encode()))
+                    sup.start('late', [*WORKER, address, *args, '--name', 'late'])
+                names.update({i['name']: w for w, i in
+                              client.scheduler_info()['workers'].items()})
+                late = names.get('late')
+                if late and client.run(_executed, workers=[late])[late] >= 3:
+                    seen['late'] = client.run(_plans_held, workers=[late])[late]
+                    raise _Enough
+            with pytest.raises(_Enough):           # the late worker ran chunks, 3 or more
+                run_dask(plan, split(list(range(plan.runs)), 1), on_result, client)
+            after = client.run_on_scheduler(_what_carries, needle=plan.key().encode())
+            held_after = client.run(_plans_held)
+    assert seen['late'] == seen['plugins'] and len(seen['plugins']) == 1
+    assert after['plugins'] == [] and held_after == {names['first']: [], names['late']: []}
+
+
+def _plan_plugins(dask_scheduler):
+    return sorted(n for n in dask_scheduler.worker_plugins if n.startswith('hsv-plan-'))
+
+
+def _sigint_default() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)    # a background job inherits it ignored
+
+
+def test_ctrl_c_on_the_cluster_keeps_the_chunks_and_removes_the_plan(cluster, tmp_path):
+    plan = ['--runs', '200', '--set', 'duration_s=150.0', '--quiet', '--no-figures']
+    local = _campaign(tmp_path / 'local', runs=200, duration='150.0')
+    assert local.returncode == 0, local.stderr
+    out = tmp_path / 'c'
+    proc = subprocess.Popen([sys.executable, '-m', 'hsv_studies.campaign', *plan, '--out',
+                             str(out), '--scheduler', cluster['address'], '--chunk-runs', '2'],
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default)
+    deadline = time.monotonic() + 300
+    while len(list((out / 'chunks').glob('runs-*.npz'))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    (line,) = err.strip().splitlines()
+    assert line.startswith('hsv-campaign: interrupted: ') and ' of 200 runs kept in ' in line
+    command = line.split('; continue with: ')[1]
+    assert command == (f'scripts/campaign.sh --resume --out {out} --scheduler '
+                       f'{cluster["address"]} --no-figures')
+    from distributed import Client
+    with Client(cluster['address'], timeout='30s') as c:
+        assert c.run_on_scheduler(_plan_plugins) == []
+        assert all(held == [] for held in c.run(_plans_held).values())
+    resumed = subprocess.run([sys.executable, '-m', 'hsv_studies.campaign',
+                              *command.split()[1:], '--quiet'],
+                             capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr
+    assert (out / 'runs.csv').read_bytes() == (tmp_path / 'local' / 'runs.csv').read_bytes()
 
 
 def test_a_worker_killed_mid_campaign_changes_nothing(cluster, tmp_path):

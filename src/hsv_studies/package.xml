@@ -17,8 +17,8 @@
        are pinned in requirements.lock): python3-distributed-pip.
        test/test_packaging.py checks the exec_depends against what the code imports (lazy
        imports count). -->
-  <!-- python3-distributed-pip: Dask execution of campaigns (campaign.py, import
-       distributed; PyPI dask[distributed], which brings dask). -->
+  <!-- python3-distributed-pip: Dask execution of campaigns (campaign_exec.py and
+       dask_plan.py, import distributed; PyPI dask[distributed], which brings dask). -->
   <exec_depend>hsv_msgs_py</exec_depend>
   <exec_depend>hsv_controller</exec_depend>
   <exec_depend>hsv_bag</exec_depend>

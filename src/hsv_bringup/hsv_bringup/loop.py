@@ -7,15 +7,21 @@ the ESO step with the fin applied over [t_k−1, t_k] and the b0 of that interva
 law (any law of :mod:`hsv_controller.law`: its kernel sits in a slot typed
 ``FunctionType(STEP_SIGNATURE)``, so this loop is compiled once for every law), the metrics,
 and the plant's integration to t_k+1 with the command held
-(:func:`hsv_plant.kernels.plant_step`). One time base: sample k's time is
-t_k = seconds(k T_ns) (:func:`hsv_msgs_py.kernels.seconds`, the contract's ``topics.seconds``
-compiled) in the plant kernels, the reference, b0, the laws and the metrics,
-exactly as every node computes it from the stamp.
+(:func:`hsv_plant.kernels.plant_step_from`, whose first RK4 stage reuses the sample's
+:class:`~hsv_plant.kernels.Forces`: the same numbers as ``plant_step``). One time base:
+sample k's time is t_k = seconds(k T_ns) (:func:`hsv_msgs_py.kernels.seconds`, the
+contract's ``topics.seconds`` compiled) in the plant kernels, the reference, b0, the laws and
+the metrics, exactly as every node computes it from the stamp.
 
 :func:`compile_loop` (Python) turns node configurations into :class:`LoopParams`; a full trace
 (the columns of :data:`TRACE_COLUMNS`, every value a bag message carries) feeds the bag writer
 and the report; the batch engine keeps per-run metrics and a peak-preserving decimated error
 trace (the largest |e| of each window) instead.
+
+Speed (``scripts/bench.sh --only profile`` prints where a step goes): a run borrows its
+arguments (:func:`hsv_msgs_py.kernels.borrowed`), so a step pays no reference counting for the
+arrays it takes from them; what is left is the parts' own work, four fifths of it the plant's
+RK4 and within that libm's exp, sin and sincos, whose results the kernels may not change.
 """
 from __future__ import annotations
 
@@ -23,6 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import prange as numba_prange
+from numba.extending import typeof_impl
 from numba.typed import List
 
 from hsv_bringup.metrics import (
@@ -37,7 +44,7 @@ from hsv_controller.law import LawInputs
 from hsv_eso import kernels as EK
 from hsv_eso.kernels import EsoGains, EsoState
 from hsv_msgs_py import topics as T
-from hsv_msgs_py.kernels import B0Table, b0_radps2, njit, seconds
+from hsv_msgs_py.kernels import B0Table, b0_radps2, borrowed, njit, seconds
 from hsv_plant import kernels as PK
 from hsv_plant.kernels import PlantParams, PlantState
 from hsv_reference.kernels import ReferenceParams, reference_sample
@@ -98,6 +105,33 @@ class LoopParams(NamedTuple):
     sample_time_ns: int
     noise: np.ndarray             # (final_step + 1, 2) pitch [rad], rate [rad/s]; or (0, 2)
     box: tuple                    # fit box (α_lo, α_hi, M_lo, M_hi, h_lo, h_hi)
+
+
+def _kind(value):
+    """What numba's type of ``value`` depends on: an array's ndim, dtype and flags, a tuple's
+    class and items' kinds, any other value's class."""
+    if isinstance(value, np.ndarray):
+        f = value.flags
+        return value.ndim, value.dtype.str, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned
+    if isinstance(value, tuple):
+        return type(value), tuple(_kind(v) for v in value)
+    return type(value)
+
+
+_LOOP_PARAMS_TYPES: dict = {}
+
+
+@typeof_impl.register(LoopParams)
+def _typeof_loop_params(value, context):
+    """numba's type of a :class:`LoopParams`, computed once per kind (:func:`_kind`) and then
+    looked up: numba types a NamedTuple field by field in Python (0.5-0.8 ms for these ~90
+    leaves, a tenth of a run's kernel time), at every call from Python and every append to a
+    typed list; the lookup is 20 times cheaper."""
+    key = _kind(value)
+    ty = _LOOP_PARAMS_TYPES.get(key)
+    if ty is None:
+        ty = _LOOP_PARAMS_TYPES[key] = typeof_impl.dispatch(tuple)(value, context)
+    return ty
 
 
 class LoopState(NamedTuple):
@@ -173,7 +207,7 @@ def loop_step(lp, ls, work, trace, env, env_every):
         noise_pitch, noise_rate = lp.noise[k, 0], lp.noise[k, 1]
     else:
         noise_pitch, noise_rate = 0.0, 0.0
-    s, status = PK.plant_sample(lp.plant, ls.plant, noise_pitch, noise_rate)
+    s, status, forces = PK.plant_sample_forces(lp.plant, ls.plant, noise_pitch, noise_rate)
     if status != PK.STATUS_OK:
         return ls, status
     phi_r, phi_r_dot, phi_r_ddot = reference_sample(lp.reference, t_stamp)
@@ -222,7 +256,7 @@ def loop_step(lp, ls, work, trace, env, env_every):
         r[TR_FIN_CMD] = fin
     plant = ls.plant
     if k < lp.final_step:
-        plant, status = PK.plant_step(lp.plant, plant, fin)
+        plant, status = PK.plant_step_from(lp.plant, plant, fin, forces, True)
         if status != PK.STATUS_OK:
             return LoopState(k + 1, ls.plant, eso, b0, acc), status
     return LoopState(k + 1, plant, eso, b0, acc), STATUS_OK
@@ -243,8 +277,11 @@ def run_loop(lp, ls, work, k_stop, trace, env, env_every):
     if trace.shape[0] > 0 and trace.shape[1] != N_TRACE + lp.n_internals:
         raise ValueError('the trace has the wrong number of columns (use new_trace)')
     last = min(k_stop, lp.final_step)
+    # The steps take their arrays from borrowed views (no reference counting: the arguments
+    # hold them for the run).
+    lp_b, work_b, trace_b, env_b = borrowed(lp), borrowed(work), borrowed(trace), borrowed(env)
     while ls.next_k <= last:
-        new, status = loop_step(lp, ls, work, trace, env, env_every)
+        new, status = loop_step(lp_b, ls, work_b, trace_b, env_b, env_every)
         if status != STATUS_OK:
             return new, status
         ls = new
@@ -270,11 +307,21 @@ def acc_of_row(row: np.ndarray) -> MetricsAcc:
     return MetricsAcc(*(int(v) if i in ints else float(v) for i, v in enumerate(row)))
 
 
-@njit(parallel=True)
-def run_batch(lps, env_every, n_windows):
-    """Every run of the typed list ``lps`` (numba.prange over runs, both cores): per run the
+def run_batch(lps, env_every: int, n_windows: int):
+    """Every run of the typed list ``lps`` (:func:`batch_list`) over all cores: per run the
     metrics accumulator (rows of N_ACC floats), the status, the samples done, and the largest
-    |e| [deg] of each window of ``env_every`` samples (n_windows columns)."""
+    |e| [deg] of each window of ``env_every`` samples (n_windows columns). The threads take
+    one run at a time (numba's parallel chunk size 1, instead of an equal share each): runs
+    differ in cost (one that breaks down ends early) and the cores may be shared, so a thread
+    that finishes early takes the next run rather than waiting for the others."""
+    import numba
+    with numba.parallel_chunksize(1):
+        return _run_batch(lps, env_every, n_windows)
+
+
+@njit(parallel=True)
+def _run_batch(lps, env_every, n_windows):
+    """:func:`run_batch`'s kernel (numba.prange over runs)."""
     n = len(lps)
     accs = np.zeros((n, N_ACC))
     status = np.zeros(n, dtype=np.int64)

@@ -284,7 +284,7 @@ def test_acc_rows_round_trip():
     assert _same(L.acc_of_row(row), acc)
 
 
-LOOP_KERNELS_COMPARED = {'loop_step', 'loop_init', 'run_loop', '_acc_row', 'run_batch',
+LOOP_KERNELS_COMPARED = {'loop_step', 'loop_init', 'run_loop', '_acc_row', '_run_batch',
                          '_list_of', '_push', '_put', '_measured_row', '_true_state_row',
                          'first_law_flies', 'law_work'}
 
@@ -363,5 +363,5 @@ def test_run_loop_run_batch_and_the_batch_list_equal_their_py_func():
     assert len(typed_c) == len(typed_p) == 2
     assert all(result_difference(a, b) == 0.0 for a, b in zip(typed_c, typed_p))
     batch_c = L.run_batch(typed_c, 10, 6)
-    batch_p = L.run_batch.py_func(typed_c, 10, 6)
+    batch_p = L._run_batch.py_func(typed_c, 10, 6)
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(batch_c, batch_p))

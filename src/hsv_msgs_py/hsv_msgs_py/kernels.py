@@ -21,7 +21,10 @@ Shared here because several packages that do not import each other need them:
   a4 = q̄ S c̄ c_e / J_z from the dynamic pressure; the observer and the compiled loop read it
   without importing the plant (the laws get b0 from the observer's estimate);
 * :func:`seconds`: :func:`hsv_msgs_py.topics.seconds` compiled, the one conversion of a stamp
-  to seconds (t_k = seconds(k T_ns)), for the plant and the compiled loop.
+  to seconds (t_k = seconds(k T_ns)), for the plant and the compiled loop;
+* :func:`borrowed`: arrays (and tuples of them) without reference counting, for a loop that
+  takes arrays out of its parameters at every step (the compiled loop borrows its arguments
+  once for the run: half its time was reference counting before).
 """
 from __future__ import annotations
 
@@ -38,8 +41,8 @@ except ImportError as exc:  # numba is pinned (requirements.lock): never run unc
                       'versions in requirements.lock); NUMBA_DISABLE_JIT=1 runs the kernels '
                       'as plain Python') from exc
 
-__all__ = ['njit', 'interp_clamped', 'B0Table', 'b0_radps2', 'as_float_array', 'seconds',
-           'B0_SCHEDULE', 'B0_LIVE']
+__all__ = ['njit', 'borrowed', 'interp_clamped', 'B0Table', 'b0_radps2', 'as_float_array',
+           'seconds', 'B0_SCHEDULE', 'B0_LIVE']
 
 
 def njit(fn=None, **options):
@@ -51,6 +54,50 @@ def njit(fn=None, **options):
     def wrap(f):
         return _numba.njit(**opts)(f)
     return wrap if fn is None else wrap(fn)
+
+
+def borrowed(value):
+    """``value`` without reference counts (compiled code; ``value`` itself in plain Python):
+    an array becomes a view of the same data, shape and strides with no owner, a tuple
+    (NamedTuple) the same tuple of borrowed items; anything else is itself.
+
+    numba counts a reference on an array each time compiled code takes it out of a tuple or
+    hands it to a call it cannot see into (a first-class function, such as a law's kernel in
+    its slot), and releases it after: an atomic operation each, 8 ns here, and a step of the
+    loop took its arrays out of its parameters some forty times (a third of its time). On a
+    borrowed view both are a test of a null pointer. The caller keeps ``value`` alive while
+    the view is used (the loop borrows its own arguments for the run)."""
+    return value
+
+
+def _borrow(context, builder, ty, value):
+    """The borrowed value of ``value`` of numba type ``ty`` (LLVM IR)."""
+    from numba.core import cgutils
+    if isinstance(ty, _numba.types.Array):
+        src = context.make_array(ty)(context, builder, value=value)
+        out = context.make_array(ty)(context, builder)
+        for name in ('nitems', 'itemsize', 'data', 'shape', 'strides'):
+            setattr(out, name, getattr(src, name))
+        out.meminfo = cgutils.get_null_value(out.meminfo.type)
+        out.parent = cgutils.get_null_value(out.parent.type)
+        return out._getvalue()
+    if isinstance(ty, _numba.types.BaseTuple):
+        items = [_borrow(context, builder, t, builder.extract_value(value, i))
+                 for i, t in enumerate(ty.types)]
+        return context.make_tuple(builder, ty, items)
+    return value
+
+
+@_numba.extending.intrinsic
+def _borrowed_value(typingctx, value):
+    def codegen(context, builder, sig, args):
+        return _borrow(context, builder, sig.args[0], args[0])
+    return value(value), codegen
+
+
+@_numba.extending.overload(borrowed, inline='always')
+def _borrowed_compiled(value):
+    return lambda value: _borrowed_value(value)
 
 
 # The stamp -> seconds conversion of the topic contract, compiled (not a copy: the same function).

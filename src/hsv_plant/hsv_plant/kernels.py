@@ -191,23 +191,29 @@ def gravity_mps2(p, altitude_m, speed_mps):
     return p.g_mps2, p.g_mps2
 
 
-@njit
-def state_derivative(t_s, speed, theta, omega, phi, h, fin_act, fin_in, p):
-    """d/dt of (V, θ, ω, φ, h, δ_a) by eq. (1), and a status code.
+class Forces(NamedTuple):
+    """The fin-independent terms of eq. (1) at one point (t, V, θ, h): everything of the
+    derivative that costs a table lookup or a transcendental function. :func:`plant_sample`
+    computes them at (t_k, x_k) and the first RK4 stage of :func:`plant_step_from` reuses them
+    (the same numbers: the sample and the step's start are the same point)."""
 
-    Ideal and rate-limited actuators: ``fin_in`` is the fin (limited here), ``fin_act`` is
-    ignored and its derivative is 0. Lag model: ``fin_act`` is the actuator output (limited
-    here) and ``fin_in`` the command driving it. On a bad state (not finite, V <= 0, h outside
-    the atmosphere) the derivative is zero and the status says why.
-    """
-    lim = p.fin_limit_rad
+    rho_kgpm3: float              # ρ(h), US76
+    q_s_n: float                  # q̄ S = S ½ ρ V² [N]
+    sin_theta: float
+    cos_theta: float
+    g_mps2: float                 # g of V̇ (gravity_mps2)
+    g_net_mps2: float             # g − V²/r of θ̇
+    disturbance_moment_nm: float  # M_gz(t)
+
+
+@njit
+def state_status(speed, theta, omega, phi, h, fin_act, fin_in, p):
+    """The status code of eq. (1) at this state and fin (0: the derivative is defined): not
+    finite, V <= 0, h outside the atmosphere table."""
     lag = p.actuator == ACT_LAG
     if lag:
-        fin_cmd = saturate_fin(fin_in, lim)
-        fin = saturate_fin(fin_act, lim)
         check = speed + theta + omega + phi + h + fin_act + fin_in
     else:
-        fin = fin_cmd = saturate_fin(fin_in, lim)
         check = speed + theta + omega + phi + h + fin_in
     if not (math.isfinite(check) and speed > 0.0):     # one test for the whole state
         status = 0
@@ -217,20 +223,40 @@ def state_derivative(t_s, speed, theta, omega, phi, h, fin_act, fin_in, p):
             status |= STATUS_STATE_NOT_FINITE
         if not speed > 0.0 and math.isfinite(speed):
             status |= STATUS_SPEED_NOT_POSITIVE
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, status
+        return status
     if not altitude_in_table(h):
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, STATUS_ALTITUDE_RANGE
+        return STATUS_ALTITUDE_RANGE
+    return STATUS_OK
 
-    q_s = p.half_area_m2 * density_kgpm3(h) * speed * speed       # q̄ S, q̄ = ½ ρ V²
+
+@njit
+def forces_at(speed, theta, h, rho_kgpm3, moment_nm, p):
+    """:class:`Forces` at (V, θ, h) with ρ(h) and M_gz(t) given (the caller looks them up:
+    :func:`hsv_plant.atmosphere_kernels.density_kgpm3`, :func:`disturbance_moment_nm`)."""
+    q_s = p.half_area_m2 * rho_kgpm3 * speed * speed       # q̄ S, q̄ = ½ ρ V²
+    g, g_net = gravity_mps2(p, h, speed)
+    return Forces(rho_kgpm3, q_s, math.sin(theta), math.cos(theta), g, g_net, moment_nm)
+
+
+@njit
+def derivative_with(fr, speed, theta, omega, phi, fin_act, fin_in, p):
+    """d/dt of (V, θ, ω, φ, h, δ_a) by eq. (1) from the :class:`Forces` ``fr`` of this point
+    (the state must be valid: :func:`state_status` 0), and STATUS_OK."""
+    lim = p.fin_limit_rad
+    lag = p.actuator == ACT_LAG
+    if lag:
+        fin_cmd = saturate_fin(fin_in, lim)
+        fin = saturate_fin(fin_act, lim)
+    else:
+        fin = fin_cmd = saturate_fin(fin_in, lim)
+    q_s = fr.q_s_n
     c_lift, c_drag, c_moment = aero_coefficients(phi - theta, fin, omega, speed, p.chord_m,
                                                  p.fin_slope_per_rad)
-    sin_t = math.sin(theta)
-    g, g_net = gravity_mps2(p, h, speed)
     moment = q_s * p.chord_m * c_moment                 # M_z
     if p.disturbance_amplitude_nm != 0.0:
-        moment += disturbance_moment_nm(t_s, p)         # + M_gz
-    speed_dot = -q_s * c_drag * p.inv_mass_per_kg - g * sin_t
-    theta_dot = (q_s * c_lift * p.inv_mass_per_kg - g_net * math.cos(theta)) / speed
+        moment += fr.disturbance_moment_nm              # + M_gz
+    speed_dot = -q_s * c_drag * p.inv_mass_per_kg - fr.g_mps2 * fr.sin_theta
+    theta_dot = (q_s * c_lift * p.inv_mass_per_kg - fr.g_net_mps2 * fr.cos_theta) / speed
     omega_dot = moment * p.inv_inertia_per_kgm2
     fin_dot = 0.0
     if lag:
@@ -239,23 +265,59 @@ def state_derivative(t_s, speed, theta, omega, phi, h, fin_act, fin_in, p):
             fin_dot = p.rate_limit_radps
         elif fin_dot < -p.rate_limit_radps:
             fin_dot = -p.rate_limit_radps
-    return speed_dot, theta_dot, omega_dot, omega, speed * sin_t, fin_dot, STATUS_OK
+    return speed_dot, theta_dot, omega_dot, omega, speed * fr.sin_theta, fin_dot, STATUS_OK
 
 
 @njit
-def _rk4(t, v, th, w, ph, al, dl, h, u0, um, u1, p):
-    """One classical RK4 step of length h; fin input u0, um, u1 at t, t + h/2, t + h."""
-    a1, b1, c1, d1, e1, g1, s1 = state_derivative(t, v, th, w, ph, al, dl, u0, p)
+def state_derivative(t_s, speed, theta, omega, phi, h, fin_act, fin_in, p):
+    """d/dt of (V, θ, ω, φ, h, δ_a) by eq. (1), and a status code.
+
+    Ideal and rate-limited actuators: ``fin_in`` is the fin (limited here), ``fin_act`` is
+    ignored and its derivative is 0. Lag model: ``fin_act`` is the actuator output (limited
+    here) and ``fin_in`` the command driving it. On a bad state (not finite, V <= 0, h outside
+    the atmosphere) the derivative is zero and the status says why.
+    """
+    status = state_status(speed, theta, omega, phi, h, fin_act, fin_in, p)
+    if status != STATUS_OK:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, status
+    fr = forces_at(speed, theta, h, density_kgpm3(h), disturbance_moment_nm(t_s, p), p)
+    return derivative_with(fr, speed, theta, omega, phi, fin_act, fin_in, p)
+
+
+@njit
+def _stage(t, v, th, w, ph, al, dl, u, moment_nm, p):
+    """One RK4 stage: eq. (1) at a point, M_gz(t) given (stages 2 and 3 share their time)."""
+    status = state_status(v, th, w, ph, al, dl, u, p)
+    if status != STATUS_OK:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, status
+    return derivative_with(forces_at(v, th, al, density_kgpm3(al), moment_nm, p), v, th, w, ph,
+                           dl, u, p)
+
+
+@njit
+def _rk4(t, v, th, w, ph, al, dl, h, u0, um, u1, p, fr0, have_fr0):
+    """One classical RK4 step of length h; fin input u0, um, u1 at t, t + h/2, t + h. With
+    ``have_fr0`` the first stage takes the :class:`Forces` ``fr0`` of its point (t, x)."""
+    if have_fr0:
+        s1 = state_status(v, th, w, ph, al, dl, u0, p)
+        if s1 != STATUS_OK:
+            a1 = b1 = c1 = d1 = e1 = g1 = 0.0
+        else:
+            a1, b1, c1, d1, e1, g1, s1 = derivative_with(fr0, v, th, w, ph, dl, u0, p)
+    else:
+        a1, b1, c1, d1, e1, g1, s1 = _stage(t, v, th, w, ph, al, dl, u0,
+                                            disturbance_moment_nm(t, p), p)
     hh = 0.5 * h
-    a2, b2, c2, d2, e2, g2, s2 = state_derivative(
+    m_half = disturbance_moment_nm(t + hh, p)
+    a2, b2, c2, d2, e2, g2, s2 = _stage(
         t + hh, v + hh * a1, th + hh * b1, w + hh * c1, ph + hh * d1, al + hh * e1,
-        dl + hh * g1, um, p)
-    a3, b3, c3, d3, e3, g3, s3 = state_derivative(
+        dl + hh * g1, um, m_half, p)
+    a3, b3, c3, d3, e3, g3, s3 = _stage(
         t + hh, v + hh * a2, th + hh * b2, w + hh * c2, ph + hh * d2, al + hh * e2,
-        dl + hh * g2, um, p)
-    a4, b4, c4, d4, e4, g4, s4 = state_derivative(
+        dl + hh * g2, um, m_half, p)
+    a4, b4, c4, d4, e4, g4, s4 = _stage(
         t + h, v + h * a3, th + h * b3, w + h * c3, ph + h * d3, al + h * e3, dl + h * g3,
-        u1, p)
+        u1, disturbance_moment_nm(t + h, p), p)
     h6 = h / 6.0
     return (v + h6 * (a1 + 2.0 * (a2 + a3) + a4), th + h6 * (b1 + 2.0 * (b2 + b3) + b4),
             w + h6 * (c1 + 2.0 * (c2 + c3) + c4), ph + h6 * (d1 + 2.0 * (d2 + d3) + d4),
@@ -267,6 +329,14 @@ def _rk4(t, v, th, w, ph, al, dl, h, u0, um, u1, p):
 def plant_step(p, s, fin_cmd_rad):
     """Advance from t_k to t_k+1 with ``fin_cmd_rad`` held (limited by eq. 9); returns
     (state at k+1, status). On a non-zero status the returned state is ``s`` unchanged."""
+    return plant_step_from(p, s, fin_cmd_rad, _NO_FORCES, False)
+
+
+@njit
+def plant_step_from(p, s, fin_cmd_rad, fr0, have_fr0):
+    """:func:`plant_step` with the :class:`Forces` of its start (t_k, x_k) given when
+    ``have_fr0`` (those :func:`plant_sample_forces` returned for ``s``): the same numbers,
+    four table lookups and transcendentals fewer."""
     if not math.isfinite(fin_cmd_rad):
         return s, STATUS_FIN_NOT_FINITE
     u = saturate_fin(fin_cmd_rad, p.fin_limit_rad)
@@ -277,6 +347,7 @@ def plant_step(p, s, fin_cmd_rad):
     status = 0
     fin_act = dl
     fin_rate = 0.0
+    first = have_fr0             # the first RK4 step starts at (t_k, x_k): its forces are fr0
     if p.actuator == ACT_RATE:
         # The fin ramps from δ_k to u at the rate limit, then holds; RK4 is split at the
         # arrival time so that each piece has a smooth input.
@@ -302,10 +373,11 @@ def plant_step(p, s, fin_cmd_rad):
                 if sl != 0.0:
                     v, th, w, ph, al, dl, st = _rk4(t0 + ta, v, th, w, ph, al, dl, h,
                                                     c0 + sl * ta, c0 + sl * (ta + 0.5 * h),
-                                                    c0 + sl * (ta + h), p)
+                                                    c0 + sl * (ta + h), p, fr0, first)
                 else:
                     v, th, w, ph, al, dl, st = _rk4(t0 + ta, v, th, w, ph, al, dl, h, c0, c0,
-                                                    c0, p)
+                                                    c0, p, fr0, first)
+                first = False
                 status |= st
         if t_arrive >= T:
             fin_act = start + slope * T
@@ -317,12 +389,17 @@ def plant_step(p, s, fin_cmd_rad):
     else:
         h = T / p.substeps
         for i in range(p.substeps):
-            v, th, w, ph, al, dl, st = _rk4(t0 + i * h, v, th, w, ph, al, dl, h, u, u, u, p)
+            v, th, w, ph, al, dl, st = _rk4(t0 + i * h, v, th, w, ph, al, dl, h, u, u, u, p,
+                                            fr0, first)
+            first = False
             status |= st
         fin_act = dl
     if status != 0:
         return s, status
     return PlantState(s.k + 1, v, th, w, ph, al, fin_act, fin_cmd_rad, u, fin_rate), STATUS_OK
+
+
+_NO_FORCES = Forces(math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, math.nan)
 
 
 @njit
@@ -346,28 +423,42 @@ def plant_sample(p, s, noise_pitch_rad, noise_rate_radps):
 
     The fin applied at t_k is the one that acted over [t_k−1, t_k]; ω̇ is its left limit.
     """
+    out, status, _fr = plant_sample_forces(p, s, noise_pitch_rad, noise_rate_radps)
+    return out, status
+
+
+@njit(inline='always')
+def plant_sample_forces(p, s, noise_pitch_rad, noise_rate_radps):
+    """:func:`plant_sample` and the :class:`Forces` of (t_k, x_k), for
+    :func:`plant_step_from` (NaN forces when the status is not 0)."""
     t = seconds(s.k * p.sample_time_ns)
     v, th, w, ph, h = (s.speed_mps, s.flight_path_rad, s.pitch_rate_radps, s.pitch_rad,
                        s.altitude_m)
     if p.actuator == ACT_RATE:
         fin_applied = s.fin_actuator_rad
-        d = state_derivative(t, v, th, w, ph, h, 0.0, fin_applied, p)
-        fin_rate = s.fin_rate_radps
+        fin_act, fin_in = 0.0, fin_applied
     elif p.actuator == ACT_LAG:
-        d = state_derivative(t, v, th, w, ph, h, s.fin_actuator_rad, s.fin_held_rad, p)
         fin_applied = saturate_fin(s.fin_actuator_rad, p.fin_limit_rad)
-        fin_rate = d[5]
+        fin_act, fin_in = s.fin_actuator_rad, s.fin_held_rad
     else:
         fin_applied = s.fin_held_rad
-        d = state_derivative(t, v, th, w, ph, h, 0.0, fin_applied, p)
-        fin_rate = 0.0
-    status = d[6]
+        fin_act, fin_in = 0.0, fin_applied
+    status = state_status(v, th, w, ph, h, fin_act, fin_in, p)
     if status != 0:
         nan = math.nan
+        fin_rate = s.fin_rate_radps if p.actuator == ACT_RATE else 0.0
         return PlantSample(s.k, t, nan, nan, s.fin_command_rad, fin_applied, fin_rate, v, th, h,
-                           w, ph, ph - th, nan, nan, nan, nan), status
+                           w, ph, ph - th, nan, nan, nan, nan), status, _NO_FORCES
     rho, sound = density_and_speed_of_sound(h)
+    fr = forces_at(v, th, h, rho, disturbance_moment_nm(t, p), p)
+    d = derivative_with(fr, v, th, w, ph, fin_act, fin_in, p)
+    if p.actuator == ACT_RATE:
+        fin_rate = s.fin_rate_radps
+    elif p.actuator == ACT_LAG:
+        fin_rate = d[5]
+    else:
+        fin_rate = 0.0
     qbar = 0.5 * rho * v * v
     return PlantSample(s.k, t, ph + noise_pitch_rad, w + noise_rate_radps, s.fin_command_rad,
                        fin_applied, fin_rate, v, th, h, w, ph, ph - th, qbar, v / sound,
-                       disturbance_moment_nm(t, p), d[2]), STATUS_OK
+                       fr.disturbance_moment_nm, d[2]), STATUS_OK, fr

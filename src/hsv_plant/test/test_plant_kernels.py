@@ -208,19 +208,62 @@ def _():
 @cases('_rk4')
 def _():
     v, th, w, ph, h = X
+    nf = (K._NO_FORCES, False)
+    fr = (_forces(P_DISTURBED, 1.0, X), True)
     return [
-        ('ideal, held fin', (2.0, v, th, w, ph, h, 0.0, T_S, FIN, FIN, FIN, P_FLAT), ok),
-        ('ramping fin', (2.0, v, th, w, ph, h, 0.0, T_S, FIN, FIN + 1e-3, FIN + 2e-3, P_RATE),
-         ok),
+        ('ideal, held fin', (2.0, v, th, w, ph, h, 0.0, T_S, FIN, FIN, FIN, P_FLAT, *nf), ok),
+        ('ramping fin', (2.0, v, th, w, ph, h, 0.0, T_S, FIN, FIN + 1e-3, FIN + 2e-3, P_RATE,
+                         *nf), ok),
         ('spherical, disturbance', (1.0, v, th, w, ph, h, 0.0, T_S, 1.0, 1.0, 1.0,
-                                    P_DISTURBED), ok),
-        ('lag', (2.0, v, th, w, ph, h, 0.002, T_S, 0.01, 0.01, 0.01, P_LAG), ok),
-        ('fin NaN mid-step', (2.0, v, th, w, ph, h, 0.0, T_S, FIN, NAN, FIN, P_FLAT),
+                                    P_DISTURBED, *nf), ok),
+        ('disturbance, first stage given', (1.0, v, th, w, ph, h, 0.0, T_S, 1.0, 1.0, 1.0,
+                                            P_DISTURBED, *fr), ok),
+        ('lag', (2.0, v, th, w, ph, h, 0.002, T_S, 0.01, 0.01, 0.01, P_LAG, *nf), ok),
+        ('fin NaN mid-step', (2.0, v, th, w, ph, h, 0.0, T_S, FIN, NAN, FIN, P_FLAT, *nf),
          status_is(K.STATUS_FIN_NOT_FINITE)),
+        ('fin NaN, first stage given', (1.0, v, th, w, ph, h, 0.0, T_S, NAN, FIN, FIN,
+                                        P_DISTURBED, *fr), status_is(K.STATUS_FIN_NOT_FINITE)),
         ('leaves the table inside the step', (2.0, v, 0.5, w, ph, H_TOP - 5.0, 0.0, T_S, FIN,
-                                              FIN, FIN, P_FLAT),
+                                              FIN, FIN, P_FLAT, *nf),
          status_is(K.STATUS_ALTITUDE_RANGE)),
     ]
+
+
+def _forces(p, t, x):
+    """The :class:`Forces` of (t, x) as the plant's sample computes them."""
+    v, th, _w, _ph, h = x
+    return K.forces_at(v, th, h, AK.density_kgpm3(h), K.disturbance_moment_nm(t, p), p)
+
+
+@cases('state_status')
+def _():
+    def as_tuple(check):
+        return lambda status: check((status,))
+    return [(label, args[1:], as_tuple(check))
+            for label, args, check in CASES['state_derivative']()]
+
+
+@cases('forces_at')
+def _():
+    return [(f'{name}, h {x[4]}', (x[0], x[1], x[4], AK.density_kgpm3(x[4]), m, p), None)
+            for name, p, m in (('flat', P_FLAT, 0.0), ('spherical', P_SPHERICAL, 0.0),
+                               ('disturbed', P_DISTURBED, 1.2e6))
+            for x in (X, (3000.0, -0.2, 0.0, 0.0, 20_000.0))]
+
+
+@cases('derivative_with')
+def _():
+    out = []
+    for label, (t, v, th, w, ph, h, fa, fi, p), _check in CASES['state_derivative']():
+        if K.state_status(v, th, w, ph, h, fa, fi, p) == K.STATUS_OK:
+            out.append((label, (_forces(p, t, (v, th, w, ph, h)), v, th, w, ph, fa, fi, p), ok))
+    return out
+
+
+@cases('_stage')
+def _():
+    return [(label, (*args[:-1], K.disturbance_moment_nm(args[0], args[-1]), args[-1]), check)
+            for label, args, check in CASES['state_derivative']()]
 
 
 def _step_is(expected_status, unchanged_from=None):
@@ -304,6 +347,23 @@ def _():
     ]
 
 
+@cases('plant_step_from')
+def _():
+    """plant_step's cases, the start's forces given when the sample is valid."""
+    out = []
+    for label, (p, s, fin), check in CASES['plant_step']():
+        _sample, status, fr = K.plant_sample_forces(p, s, 0.0, 0.0)
+        out.append((label, (p, s, fin, fr, status == K.STATUS_OK), check))
+    return out
+
+
+@cases('plant_sample_forces')
+def _():
+    def first_two(check):
+        return lambda result: check(result[:2])
+    return [(label, args, first_two(check)) for label, args, check in CASES['plant_sample']()]
+
+
 @cases('validity_mask')
 def _():
     a_in, m_in, h_in = math.radians(3.0), 15.0, 33_528.0
@@ -340,6 +400,23 @@ def test_compiled_kernel_equals_py_func(name):
     inputs = CASES[name]()
     worst = assert_compiled_equals_py_func(MODULES[name], name, inputs, KERNEL_TOL)
     print(f'\n{name}: largest compiled vs py_func difference {worst!r} ({len(inputs)} inputs)')
+
+
+def test_step_from_the_samples_forces_is_plant_step():
+    """The loop's path (the sample's :class:`Forces` reused by the step's first RK4 stage)
+    gives plant_step's numbers bit for bit, with every actuator model, substeps, both pieces
+    of a rate-limited step and a disturbance; and plant_sample is plant_sample_forces' first
+    two outputs."""
+    compared = 0
+    for label, (p, s, fin), _check in CASES['plant_step']():
+        sample, status, fr = K.plant_sample_forces(p, s, 1e-4, -2e-4)
+        assert result_difference((sample, status), K.plant_sample(p, s, 1e-4, -2e-4)) == 0.0
+        if status != K.STATUS_OK:
+            continue
+        compared += 1
+        assert result_difference(K.plant_step_from(p, s, fin, fr, True),
+                                 K.plant_step(p, s, fin)) == 0.0, label
+    assert compared >= 15
 
 
 def test_rate_limited_step_integrates_both_pieces():

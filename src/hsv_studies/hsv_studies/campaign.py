@@ -51,7 +51,6 @@ from hsv_studies.campaign_plan import (
     CampaignError,
     create_out,
     done_runs,
-    load_chunks,
     load_plan,
     open_campaign,
     resume_command,
@@ -62,19 +61,22 @@ DEFAULT_CHUNK_RUNS = 100
 
 
 def finish(plan: Plan, out: Path, wall_s: float, args: argparse.Namespace) -> str:
+    """runs.csv streamed from the chunks (one chunk held at a time, --external's rows beside
+    the laws'), then the summary, the worst-case search and the figures from the table's
+    columns (:class:`hsv_studies.table.Columns`): memory stays flat in the number of draws
+    but for the figures' envelope (runs x windows float32 a law)."""
     from hsv_studies import summary
-    from hsv_studies.campaign_results import assemble, worst_cases, write_figures
+    from hsv_studies.campaign_results import worst_cases, write_figures, write_table
 
-    rows, env = assemble(plan, load_chunks(out))
-    view, every = external.joined(plan, rows, out)     # --external: its rows beside the laws'
-    table.write_rows(out / 'runs.csv', plan.parsed.keys, every)
+    view, cols, env = write_table(plan, out, envelope=not args.no_figures)
+    loops = sum(cols.count(c) for c in plan.controllers)
     extra: dict[str, Any] = {'timing': {
-        'wall_s': wall_s, 'loops': len(rows), 'runs_per_s': len(rows) / wall_s if wall_s else 0,
+        'wall_s': wall_s, 'loops': loops, 'runs_per_s': loops / wall_s if wall_s else 0,
         'executor': f'Dask {args.scheduler}' if args.scheduler else 'in-process, all cores'}}
     if args.worst_case:
-        extra['worst_case'] = worst_cases(plan, rows, out, args.generations, _say(args))
-    figures = [] if args.no_figures else write_figures(plan, rows, env, out)
-    s = summary.summarise(view, every, extra | external.summary_extra(out))
+        extra['worst_case'] = worst_cases(plan, cols, out, args.generations, _say(args))
+    figures = [] if args.no_figures else write_figures(plan, cols, env, out)
+    s = summary.summarise(view, cols, extra | external.summary_extra(out))
     (out / 'summary.json').write_text(json.dumps(s, indent=2, allow_nan=True) + '\n')
     text = summary.markdown(s, figures) + external.markdown(s)
     (out / 'summary.md').write_text(text)

@@ -1,12 +1,14 @@
 """Where a campaign's chunks run (ROS-free): in this process over all cores
 (:func:`run_embedded`, numba.prange) or as tasks on a Dask distributed cluster
-(:func:`connect`, :func:`run_dask`); a chunk's results depend only on its runs, so the table
+(:func:`connect`, :func:`run_dask`, the plan sent once per worker by
+:mod:`hsv_studies.dask_plan`); a chunk's results depend only on its runs, so the table
 is the same bit for bit whatever the executor. :func:`execute` runs what a campaign is missing
 and keeps each chunk on disk as it arrives (:func:`hsv_studies.campaign_plan.save_chunk`).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -15,7 +17,14 @@ from typing import Any
 
 from hsv_msgs_py.config import ConfigError
 from hsv_studies.campaign_plan import CampaignError, save_chunk
-from hsv_studies.chunks import Plan, run_chunk
+from hsv_studies.chunks import (
+    Plan,
+    chunk_draws,
+    chunk_output,
+    pipelined,
+    prepare,
+    run_prepared,
+)
 
 # Connecting to the Dask scheduler (its handshake included): long enough for a scheduler started
 # just before the campaign (about 2 s of start-up here) or across a cluster's network, short
@@ -59,18 +68,25 @@ class Progress:
 
 def run_embedded(plan: Plan, chunks: Iterable[list[int]], on_result: Callable[[dict], None],
                  threads: int | None = None) -> None:
-    """Every chunk in this process, one after the other. Ctrl-C is KeyboardInterrupt, also when
-    it lands while a compiled kernel calls back into Python (numba then raises SystemError
-    "returned a result with an exception set", caused by the KeyboardInterrupt)."""
-    key = plan.key()
-    for runs in chunks:
-        try:
-            res = run_chunk(key, runs, threads)
-        except SystemError as exc:
-            if caused_by_interrupt(exc):
-                raise KeyboardInterrupt from None
-            raise
-        on_result(res)
+    """Every chunk in this process, in order, each chunk's loops prepared while the chunk
+    before runs on the cores (:func:`hsv_studies.chunks.pipelined`). Ctrl-C is
+    KeyboardInterrupt, also when it lands while a compiled kernel calls back into Python
+    (numba then raises SystemError "returned a result with an exception set", caused by the
+    KeyboardInterrupt)."""
+    def prepare_chunk(runs: list[int]) -> tuple:
+        draws = chunk_draws(plan, runs)
+        return runs, draws, prepare(plan, draws)
+
+    def run_chunk_prepared(item: tuple) -> dict[str, Any]:
+        runs, draws, prep = item
+        return chunk_output(run_prepared(plan, prep, threads), runs, draws)
+    try:
+        for res in pipelined(chunks, prepare_chunk, run_chunk_prepared):
+            on_result(res)
+    except SystemError as exc:
+        if caused_by_interrupt(exc):
+            raise KeyboardInterrupt from None
+        raise
 
 
 def caused_by_interrupt(exc: BaseException | None) -> bool:
@@ -121,21 +137,50 @@ def check_workers(client: Any, plan: Plan, scheduler: str) -> None:
 def run_dask(plan: Plan, chunks: list[list[int]], on_result: Callable[[dict], None],
              client: Any, threads: int | None = 1) -> None:
     """Every chunk as a task on the cluster of ``client`` (:func:`connect`); results saved as
-    they complete. A worker lost mid-task is rescheduled by Dask (the task is pure: same
-    result anywhere)."""
+    they complete.
+
+    The plan (its key, a few kB) goes to each worker once, not with each chunk: a worker
+    plugin (:class:`hsv_studies.dask_plan.PlanPlugin`) holds it on every worker, a worker that
+    joins later included (Dask installs the plugin as it registers, before its first task),
+    and each chunk's task carries its run indices and the plugin's name only
+    (:func:`hsv_studies.dask_plan.run_chunk_of`; each worker parses the plan once). The tasks
+    have no dependency, so Dask places them as any independent task. A worker lost mid-task
+    is rescheduled by Dask (the task is pure: same result anywhere). The plugin is removed
+    when the campaign ends, stops or is interrupted."""
     from distributed import as_completed
 
-    key = plan.key()
-    futures = [client.submit(run_chunk, key, runs, threads, pure=False) for runs in chunks]
+    from hsv_studies.dask_plan import PlanPlugin, run_chunk_of
+
+    plugin = PlanPlugin(plan.key())
+    futures: list[Any] = []
+    pending: dict[str, Any] = {}
     try:
-        for fut in as_completed(futures):
+        try:
+            client.register_plugin(plugin)
+        except OSError:
+            raise                            # the scheduler is lost: as for a chunk
+        except Exception as exc:             # a worker cannot unpickle it: another version
+            reason = ' '.join(str(exc).split()) or type(exc).__name__
+            raise CampaignError(f'a Dask worker cannot take the plan: {reason} (every worker '
+                                'must run this version of the project)') from None
+        futures = [client.submit(run_chunk_of, plugin.name, runs, threads, pure=False)
+                   for runs in chunks]
+        pending = {f.key: f for f in futures}
+        futures = []                         # (as_completed holds the unfinished ones)
+        for fut in as_completed(list(pending.values())):
             try:
                 res = fut.result()
             except ConfigError as exc:       # a worker that joined later lacks a law's module
                 raise CampaignError(f'a Dask worker cannot run the plan: {exc}') from None
             on_result(res)
+            del pending[fut.key]             # saved: the cluster need not keep it (memory
+            fut.release()                    # flat in the number of chunks)
     finally:
-        client.cancel(futures)
+        client.cancel([*futures, *pending.values()])
+        # Best effort: the scheduler may be gone, a worker may lack the plugin (KeyError);
+        # neither must hide how the campaign ended.
+        with contextlib.suppress(Exception):
+            client.unregister_worker_plugin(plugin.name)
 
 
 def execute(plan: Plan, out: Path, done: set[int], args: argparse.Namespace,

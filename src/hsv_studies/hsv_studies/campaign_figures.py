@@ -9,16 +9,31 @@
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from hsv_bringup.figures import colors_for, pyplot, save_figure
+from hsv_studies.table import Columns
 
 BANDS = (5.0, 50.0, 95.0)
+ENVELOPE_BLOCK = 16          # windows a pass of envelope_bands
+
+
+def envelope_bands(e: np.ndarray) -> np.ndarray:
+    """Per window of ``e`` (runs, windows): the BANDS percentiles over the runs with a finite
+    value, then their maximum; (len(BANDS) + 1, windows). Computed ENVELOPE_BLOCK windows at a
+    time: each window's figures are its own column's, and the copies made on the way are
+    ENVELOPE_BLOCK columns, not the whole array (10^5 runs x 301 windows is 120 MB a law)."""
+    out = np.empty((len(BANDS) + 1, e.shape[1]))
+    for w0 in range(0, e.shape[1], ENVELOPE_BLOCK):
+        part = e[:, w0:w0 + ENVELOPE_BLOCK]
+        data = np.where(np.isfinite(part), part, np.nan)
+        for i, p in enumerate(BANDS):
+            out[i, w0:w0 + ENVELOPE_BLOCK] = np.nanpercentile(data, p, axis=0)
+        out[-1, w0:w0 + ENVELOPE_BLOCK] = np.nanmax(data, axis=0)
+    return out
 
 
 def plot_envelope(env: dict[str, np.ndarray], window_s: float, out: Path) -> Path:
@@ -27,12 +42,11 @@ def plot_envelope(env: dict[str, np.ndarray], window_s: float, out: Path) -> Pat
     fig, ax = plt.subplots(figsize=(9.0, 4.6))
     for (c, e), color in zip(env.items(), colors_for(len(env))):
         t = (np.arange(e.shape[1]) + 0.5) * window_s
-        data = np.where(np.isfinite(e), e, np.nan)
-        p5, p50, p95 = (np.nanpercentile(data, p, axis=0) for p in BANDS)
+        p5, p50, p95, top = envelope_bands(e)
         ax.fill_between(t, p5, p95, color=color, alpha=0.25, lw=0,
                         label=f'{c}: P5-P95')
         ax.plot(t, p50, color=color, lw=1.2, label=f'{c}: P50')
-        ax.plot(t, np.nanmax(data, axis=0), color=color, lw=0.8, ls='--', label=f'{c}: max')
+        ax.plot(t, top, color=color, lw=0.8, ls='--', label=f'{c}: max')
     ax.set_yscale('log')
     ax.set_xlabel('time t [s]')
     ax.set_ylabel(f'largest |e| in each {window_s:g} s window [deg]')
@@ -43,13 +57,14 @@ def plot_envelope(env: dict[str, np.ndarray], window_s: float, out: Path) -> Pat
                  'runs per controller')
 
 
-def plot_ecdf(rows: Sequence[dict[str, Any]], controllers: Sequence[str], out: Path) -> Path:
+def plot_ecdf(cols: Columns, controllers: Sequence[str], out: Path) -> Path:
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10.0, 4.2))
     for ax, key, label in zip(axes, ('max_err_deg', 'rms_err_deg'),
                               ('peak error max |e| [deg]', 'RMS error [deg]')):
         for c, color in zip(controllers, colors_for(len(controllers))):
-            v = np.sort([r[key] for r in rows if r['controller'] == c and math.isfinite(r[key])])
+            v = cols.column(c, key)
+            v = np.sort(v[np.isfinite(v)])
             if v.size:
                 ax.step(v, np.arange(1, v.size + 1) / v.size, where='post', color=color, label=c)
         ax.set_xlabel(label)
@@ -59,18 +74,18 @@ def plot_ecdf(rows: Sequence[dict[str, Any]], controllers: Sequence[str], out: P
     return save_figure(fig, out, 'empirical CDFs over the campaign')
 
 
-def plot_scatter(rows: Sequence[dict[str, Any]], controllers: Sequence[str],
-                 keys: Sequence[str], out: Path) -> Path:
+def plot_scatter(cols: Columns, controllers: Sequence[str], keys: Sequence[str],
+                 out: Path) -> Path:
     plt = pyplot()
-    keys = [k for k in keys if all(isinstance(r[k], (int, float)) for r in rows)] or list(keys)
+    keys = [k for k in keys if cols.numbers(k, controllers)] or list(keys)
     ncol = min(3, len(keys))
     nrow = -(-len(keys) // ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.0 * ncol, 3.3 * nrow), squeeze=False)
     for ax, key in zip(axes.flat, keys):
         for c, color in zip(controllers, colors_for(len(controllers))):
-            mine = [r for r in rows if r['controller'] == c]
-            ax.scatter([r[key] for r in mine], [r['max_err_deg'] for r in mine], s=4,
-                       alpha=0.5, color=color, label=c)
+            x = cols.column(c, key)
+            ax.scatter(x.tolist() if x.dtype == object else x, cols.column(c, 'max_err_deg'),
+                       s=4, alpha=0.5, color=color, label=c)
         ax.set_xlabel(key)
         ax.set_ylabel('max |e| [deg]')
         ax.grid(True, alpha=0.3)

@@ -92,23 +92,36 @@ def save_chunk(out: Path, res: dict[str, Any]) -> None:
     tmp.replace(path)
 
 
+def chunk_paths(out: Path) -> list[Path]:
+    """The chunk files of the campaign in ``out``, in name order (run order)."""
+    return [p for p in sorted((out / CHUNK_DIR).glob('runs-*-*.npz'))
+            if not p.name.endswith('.tmp.npz')]
+
+
+def read_chunk(path: Path) -> dict[str, Any]:
+    """One chunk file (the format of :func:`save_chunk`)."""
+    with np.load(path) as z:
+        meta = json.loads(str(z['meta']))
+        return {'runs': z['runs'], 'acc': z['acc'], 'status': z['status'], 'done': z['done'],
+                'env': z['env'], 'draws': meta['draws'],
+                'errors': {tuple(int(x) for x in k.split(',')): v
+                           for k, v in meta['errors'].items()}}
+
+
 def load_chunks(out: Path) -> list[dict[str, Any]]:
-    chunks = []
-    for path in sorted((out / CHUNK_DIR).glob('runs-*-*.npz')):
-        if path.name.endswith('.tmp.npz'):
-            continue
-        with np.load(path) as z:
-            meta = json.loads(str(z['meta']))
-            chunks.append({'runs': z['runs'], 'acc': z['acc'], 'status': z['status'],
-                           'done': z['done'], 'env': z['env'], 'draws': meta['draws'],
-                           'errors': {tuple(int(x) for x in k.split(',')): v
-                                      for k, v in meta['errors'].items()}})
-    return chunks
+    """Every chunk of the campaign in ``out`` (all in memory: for small campaigns and tests;
+    the campaign's end streams them, :mod:`hsv_studies.campaign_results`)."""
+    return [read_chunk(p) for p in chunk_paths(out)]
 
 
 def done_runs(out: Path) -> set[int]:
-    return {int(k) for c in load_chunks(out) for k in c['runs']} if (out / CHUNK_DIR).is_dir() \
-        else set()
+    """The runs kept in ``out``'s chunks (only their run indices are read)."""
+    done: set[int] = set()
+    if (out / CHUNK_DIR).is_dir():
+        for path in chunk_paths(out):
+            with np.load(path) as z:
+                done.update(int(k) for k in z['runs'])
+    return done
 
 
 # -- opening a campaign ----------------------------------------------------------------------

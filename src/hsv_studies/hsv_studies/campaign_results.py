@@ -3,10 +3,11 @@ re-runs of single draws as ordinary run directories (ROS-free but for ``--graph`
 which start ``hsv-run``)."""
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +16,8 @@ import numpy as np
 from hsv_bringup import loop as L
 from hsv_bringup.metrics import METRIC_KEYS
 from hsv_msgs_py import topics as T
-from hsv_studies import table
+from hsv_studies import external, table
+from hsv_studies.campaign_plan import chunk_paths, read_chunk
 from hsv_studies.chunks import STATUS_CONFIG, Plan, chunk_metrics, run_scenario
 
 
@@ -33,28 +35,77 @@ def stop_reason(plan: Plan, controller: str, status: int, acc_row: np.ndarray) -
                          get_law(controller).name, T.seconds(done * plan.sample_time_ns))
 
 
-def assemble(plan: Plan, chunks: list[dict[str, Any]]) -> tuple[list[dict[str, Any]],
-                                                                dict[str, np.ndarray]]:
-    """The table's rows sorted by (run, controller) and the envelope per controller
-    (runs, windows), from the chunks (each run once; the first copy wins)."""
-    by_run: dict[int, list[dict[str, Any]]] = {}
-    env = {c: np.full((plan.runs, plan.windows), np.nan, dtype=np.float32)
-           for c in plan.controllers}
-    for ch in chunks:
-        metrics = chunk_metrics(plan, ch)
+class _ChunkRows:
+    """The table's rows of one chunk's runs, each run's made when asked."""
+
+    def __init__(self, plan: Plan, ch: dict[str, Any]) -> None:
+        self.plan, self.ch = plan, ch
+        self.metrics = chunk_metrics(plan, ch)
+        self.at: dict[int, int] = {}
         for i, k in enumerate(int(x) for x in ch['runs']):
-            if k in by_run or k >= plan.runs:
-                continue
-            rows = []
-            for ci, c in enumerate(plan.controllers):
-                st = int(ch['status'][ci, i])
-                rows.append(table.row_of(k, c, plan.seed, ch['draws'][i], st, metrics[ci][i],
-                                         ch['errors'].get((ci, i))
-                                         or stop_reason(plan, c, st, ch['acc'][ci, i])))
-                env[c][k] = ch['env'][ci, i]
-            by_run[k] = rows
-    rows = [r for k in sorted(by_run) for r in by_run[k]]
-    return rows, env
+            self.at.setdefault(k, i)                 # the first copy wins
+
+    def run(self, k: int) -> tuple[list[dict[str, Any]], np.ndarray]:
+        """Run k's rows (one per controller, in the plan's order) and its envelope
+        (controllers, windows)."""
+        plan, ch, i = self.plan, self.ch, self.at[k]
+        rows = []
+        for ci, c in enumerate(plan.controllers):
+            st = int(ch['status'][ci, i])
+            rows.append(table.row_of(k, c, plan.seed, ch['draws'][i], st, self.metrics[ci][i],
+                                     ch['errors'].get((ci, i))
+                                     or stop_reason(plan, c, st, ch['acc'][ci, i])))
+        return rows, ch['env'][:, i]
+
+
+def runs_in_order(plan: Plan, out: Path) -> Iterator[tuple[int, list[dict[str, Any]],
+                                                           np.ndarray]]:
+    """Every run of the campaign's chunks once, in run order: (k, its rows, its envelope). A
+    run found in several chunks is the first chunk's (in name order); runs outside the plan
+    are left out. Only the chunks holding runs still to come are held, each dropped after its
+    last run: one at a time for chunks of consecutive runs, as the campaign writes them (the
+    chunks of a resumed campaign may interleave: then those that overlap)."""
+    paths = chunk_paths(out)
+    owner = np.full(plan.runs, -1, dtype=np.int64)
+    for j, path in enumerate(paths):
+        with np.load(path) as z:
+            runs = np.asarray(z['runs'], dtype=np.int64)     # the runs alone, not the arrays
+        runs = runs[(runs >= 0) & (runs < plan.runs)]
+        owner[runs[owner[runs] < 0]] = j
+    todo = np.flatnonzero(owner >= 0)
+    last = dict(zip(owner[todo].tolist(), todo.tolist()))   # the last run of each chunk
+    held: dict[int, _ChunkRows] = {}
+    for k, j in zip(todo.tolist(), owner[todo].tolist()):
+        if j not in held:
+            held[j] = _ChunkRows(plan, read_chunk(paths[j]))
+        rows, env = held[j].run(k)
+        if last[j] == k:
+            del held[j]
+        yield k, rows, env
+
+
+def write_table(plan: Plan, out: Path, envelope: bool = True
+                ) -> tuple[Any, table.Columns, dict[str, np.ndarray] | None]:
+    """``runs.csv`` from the chunks, written run by run as each chunk is read, the rows of the
+    external controllers (``--external``) beside the laws'. Returns (the plan or its
+    :class:`~hsv_studies.external.CampaignView`, the table's columns per controller for the
+    summary, the figures and the worst-case search, and with ``envelope`` the envelope per
+    law (runs, windows) float32, NaN for a run not done)."""
+    view, externals = external.view_of(plan, out)
+    cols = table.Columns(view.controllers, plan.parsed.keys)
+    env = {c: np.full((plan.runs, plan.windows), np.nan, dtype=np.float32)
+           for c in plan.controllers} if envelope else None
+
+    def rows() -> Iterator[dict[str, Any]]:
+        for k, mine, e in runs_in_order(plan, out):
+            if env is not None:
+                for ci, c in enumerate(plan.controllers):
+                    env[c][k] = e[ci]
+            for r in external.with_external(plan, externals, k, mine, out):
+                cols.add(r)
+                yield r
+    table.write_rows(out / 'runs.csv', plan.parsed.keys, rows())
+    return view, cols, env
 
 
 def rerun_offline(plan: Plan, values: dict[str, Any], controller: str, run_dir: Path) -> Any:
@@ -89,8 +140,6 @@ def rerun_graph(plan: Plan, values: dict[str, Any], controller: str, run_dir: Pa
     environment like this process's: a ``module.path:NAME`` law must be importable there too);
     returns the metrics it wrote (metrics.json). :class:`GraphRunFailed` when it stopped
     without them (e.g. the law's non-finite command stopped it: hsv-run's reason)."""
-    import json
-
     scenario = run_scenario(plan, values)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     path = run_dir.parent / f'{run_dir.name}.scenario.yaml'
@@ -115,7 +164,7 @@ def compare_row(row: dict[str, Any], metrics: dict[str, Any]) -> list[str]:
             if not same(float(row[k]), float(metrics[k]))]
 
 
-def write_figures(plan: Plan, rows: list[dict[str, Any]], env: dict[str, np.ndarray],
+def write_figures(plan: Plan, cols: table.Columns, env: dict[str, np.ndarray],
                   out: Path) -> list[str]:
     from hsv_bringup.figures import Plotted
     from hsv_bringup.figures import write_figures as single_run_figures
@@ -126,9 +175,9 @@ def write_figures(plan: Plan, rows: list[dict[str, Any]], env: dict[str, np.ndar
     fig_dir.mkdir(exist_ok=True)
     F.plot_envelope(env, plan.envelope_every / plan.base.sample_rate_hz,
                     fig_dir / 'envelope.png')
-    F.plot_ecdf(rows, plan.controllers, fig_dir / 'ecdf.png')
-    F.plot_scatter(rows, plan.controllers, plan.parsed.keys, fig_dir / 'scatter.png')
-    worst = table.worst_row(rows)            # the worst draw over every controller
+    F.plot_ecdf(cols, plan.controllers, fig_dir / 'ecdf.png')
+    F.plot_scatter(cols, plan.controllers, plan.parsed.keys, fig_dir / 'scatter.png')
+    worst = cols.worst(plan.controllers)     # the worst draw over every controller
     values = {k: worst[k] for k in plan.parsed.keys}
     runs = [Plotted(f'{c} (run #{worst["run"]})', run_data(run_trace(
         run_scenario(plan, values), c)), plan.base.plant.fin_limit_deg)
@@ -139,13 +188,13 @@ def write_figures(plan: Plan, rows: list[dict[str, Any]], env: dict[str, np.ndar
             'worst_run/fin']
 
 
-def worst_cases(plan: Plan, rows: list[dict[str, Any]], out: Path, generations: int,
+def worst_cases(plan: Plan, cols: table.Columns, out: Path, generations: int,
                 say: Callable[[str], None]) -> dict[str, Any]:
     """The search per controller, each result re-run in full (``worst-case/<controller>/``)."""
     from hsv_studies.worst_case import search
     found = {}
     for c in plan.controllers:
-        w = table.worst_row(rows, c)
+        w = cols.worst(c)
         res = search(plan, c, {k: w[k] for k in plan.parsed.keys}, w['run'], w['max_err_deg'],
                      generations, say)
         run = rerun_offline(plan, res.values, c, out / 'worst-case' / c)

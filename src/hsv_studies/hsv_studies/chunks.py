@@ -22,6 +22,8 @@ import dataclasses
 import functools
 import json
 import math
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -35,6 +37,11 @@ from hsv_msgs_py.config import ConfigError
 from hsv_studies.dispersion import Dispersion, dispersion_of
 
 STATUS_CONFIG = -1     # the drawn scenario was not valid (e.g. no trim): no run, metrics NaN
+# run_values prepares its value sets in parts, each while the part before runs: at least
+# PART_SETS sets a part (a part's batch is then long beside the threads' start), at most
+# MAX_PARTS parts.
+PART_SETS = 8
+MAX_PARTS = 4
 
 
 def resolve_controllers(specs: tuple[str, ...] | list[str]) -> tuple[ControlLaw, ...]:
@@ -125,46 +132,117 @@ def loop_params(plan: Plan, values: dict[str, Any], controller: str) -> L.LoopPa
     return L.compile_run(c)
 
 
-def run_values(plan: Plan, values_list: list[dict[str, Any]], threads: int | None = None
-               ) -> dict[str, Any]:
-    """Every controller of the plan on each set of values (draws, or a search's population):
-    {'acc'|'status'|'done'|'env': arrays indexed [controller, value set, ...],
-    'errors': {(ci, i): message}}."""
+@dataclasses.dataclass
+class Prepared:
+    """The compiled loops of a set of value sets, ready for one batch (:func:`prepare`)."""
+
+    n: int                                       # value sets
+    lps: list[L.LoopParams]                      # interleaved: [set 0 law 0, set 0 law 1, ...]
+    where: list[tuple[int, int]]                 # (controller, value set) of each loop
+    errors: dict[tuple[int, int], str]           # the loops that have no valid scenario
+
+
+def prepare(plan: Plan, values_list: list[dict[str, Any]]) -> Prepared:
+    """Every controller of the plan on each set of values, as :class:`LoopParams` (Python:
+    the scenario of each set is validated once, then each controller's nodes and loop). The
+    loops are interleaved so that prange's equal parts get equal work."""
+    lps, where, errors = [], [], {}
+    for i, values in enumerate(values_list):
+        try:
+            scenario: Scenario | None = run_scenario(plan, values)
+        except (ConfigError, ValueError) as exc:
+            scenario, why = None, str(exc).splitlines()[0]
+        for ci, controller in enumerate(plan.controllers):
+            if scenario is None:
+                errors[ci, i] = why
+                continue
+            try:
+                lps.append(L.compile_run(node_configs(scenario, controller)))
+                where.append((ci, i))
+            except (ConfigError, ValueError) as exc:
+                errors[ci, i] = str(exc).splitlines()[0]
+    return Prepared(len(values_list), lps, where, errors)
+
+
+def run_prepared(plan: Plan, prep: Prepared, threads: int | None = None) -> dict[str, Any]:
+    """The batch of ``prep`` (compiled, over ``threads`` cores; the GIL is released):
+    {'acc'|'status'|'done'|'env': arrays indexed [controller, value set, ...], 'errors'}."""
     import numba
-    n, nc = len(values_list), len(plan.controllers)
+    n, nc = prep.n, len(plan.controllers)
     acc = np.full((nc, n, L.N_ACC), np.nan)
     status = np.full((nc, n), STATUS_CONFIG, dtype=np.int64)
     done = np.zeros((nc, n), dtype=np.int64)
     env = np.full((nc, n, plan.windows), np.nan, dtype=np.float32)
-    errors: dict[tuple[int, int], str] = {}
-    lps, where = [], []
-    for i, values in enumerate(values_list):      # interleaved: prange splits the list into
-        for ci, controller in enumerate(plan.controllers):   # equal parts, one per thread
-            try:
-                lps.append(loop_params(plan, values, controller))
-                where.append((ci, i))
-            except (ConfigError, ValueError) as exc:
-                errors[ci, i] = str(exc).splitlines()[0]
-    if lps:
-        old = numba.get_num_threads()
+    if prep.lps:
+        old = numba.get_num_threads()           # (thread-local in numba)
         if threads:
             numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
         try:
-            a, s, d, e = L.run_batch(L.batch_list(lps), plan.envelope_every, plan.windows)
+            a, s, d, e = L.run_batch(L.batch_list(prep.lps), plan.envelope_every,
+                                     plan.windows)
         finally:
             numba.set_num_threads(old)
-        for j, (ci, i) in enumerate(where):
-            acc[ci, i], status[ci, i], done[ci, i] = a[j], s[j], d[j]
-            env[ci, i] = e[j]
-    return {'acc': acc, 'status': status, 'done': done, 'env': env, 'errors': errors}
+        ci, i = np.array(prep.where, dtype=np.int64).T
+        acc[ci, i], status[ci, i], done[ci, i], env[ci, i] = a, s, d, e
+    return {'acc': acc, 'status': status, 'done': done, 'env': env,
+            'errors': dict(prep.errors)}
+
+
+def pipelined(parts: Iterable[Any], prepare_part: Callable[[Any], Any],
+              run_part: Callable[[Any], Any]) -> Iterator[Any]:
+    """``run_part(prepare_part(p))`` for each part, in order, overlapped: while a worker
+    thread runs part i (a compiled batch, which releases the GIL and keeps the cores busy),
+    this thread prepares part i + 1 (Python) and then the caller handles part i − 1's result.
+    No core waits for the preparation except for the first part's."""
+    with ThreadPoolExecutor(1, thread_name_prefix='hsv-batch') as pool:
+        pending = None
+        for part in parts:
+            ready = prepare_part(part)
+            if pending is None:
+                pending = pool.submit(run_part, ready)
+                continue
+            done = pending.result()
+            pending = pool.submit(run_part, ready)    # before the caller handles ``done``
+            yield done
+        if pending is not None:
+            yield pending.result()
+
+
+def run_values(plan: Plan, values_list: list[dict[str, Any]], threads: int | None = None
+               ) -> dict[str, Any]:
+    """Every controller of the plan on each set of values (draws, or a search's population):
+    :func:`run_prepared`'s arrays, in parts of PART_SETS value sets, each part prepared while
+    the one before runs (:func:`pipelined`)."""
+    n = len(values_list)
+    size = max(PART_SETS, -(-n // MAX_PARTS))
+    starts = list(range(0, n, size)) or [0]
+    outs = list(pipelined(starts, lambda a: prepare(plan, values_list[a:a + size]),
+                          lambda prep: run_prepared(plan, prep, threads)))
+    if len(outs) == 1:
+        return outs[0]
+    merged = {k: np.concatenate([o[k] for o in outs], axis=1)
+              for k in ('acc', 'status', 'done', 'env')}
+    merged['errors'] = {(ci, a + i): m for a, o in zip(starts, outs)
+                        for (ci, i), m in o['errors'].items()}
+    return merged
 
 
 def run_chunk(plan_key: str, runs: list[int], threads: int | None = None) -> dict[str, Any]:
     """Runs ``runs`` of the plan (``Plan.key()``), every controller: the draws and
     :func:`run_values`' arrays. The executor's unit of work (a Dask task)."""
     plan = _plan_of(plan_key)
-    draws = [plan.parsed.draw(plan.seed, k) for k in runs]
-    out = run_values(plan, draws, threads)
+    draws = chunk_draws(plan, runs)
+    return chunk_output(run_values(plan, draws, threads), runs, draws)
+
+
+def chunk_draws(plan: Plan, runs: list[int]) -> list[dict[str, Any]]:
+    """The drawn values of each run (each run's draw has its own seed)."""
+    return [plan.parsed.draw(plan.seed, k) for k in runs]
+
+
+def chunk_output(out: dict[str, Any], runs: list[int], draws: list[dict[str, Any]]
+                 ) -> dict[str, Any]:
+    """A chunk's result: the batch's arrays, the run indices and their draws."""
     out['runs'] = np.asarray(runs, dtype=np.int64)
     out['draws'] = draws
     return out

@@ -28,7 +28,8 @@ from hsv_studies import table
 from hsv_studies.chunks import STATUS_CONFIG, Plan
 
 __all__ = ['RESULT_FILE', 'SCENARIO_FILE', 'External', 'add_options', 'open_externals',
-           'save_externals', 'load_externals', 'run_dir', 'missing', 'row_of', 'joined',
+           'save_externals', 'load_externals', 'run_dir', 'missing', 'row_of', 'view_of',
+           'with_external', 'joined',
            'summary_extra', 'markdown', 'resume_options']
 EXTERNAL_FILE = 'external.yaml'
 RUNS_DIR = 'runs'
@@ -191,18 +192,29 @@ class CampaignView:
                 'external': dict(self.external)}
 
 
+def view_of(plan: Plan, out: Path) -> tuple[Any, tuple[External, ...]]:
+    """(the plan, or its :class:`CampaignView` with the external controllers; those)."""
+    externals = load_externals(out)
+    return (CampaignView(plan, externals) if externals else plan), externals
+
+
+def with_external(plan: Plan, externals: tuple[External, ...], k: int,
+                  rows: list[dict[str, Any]], out: Path) -> list[dict[str, Any]]:
+    """Run k's rows of the laws, then those of the external controllers (the table's order)."""
+    return rows + [row_of(plan, e.name, k, out) for e in externals]
+
+
 def joined(plan: Plan, rows: list[dict[str, Any]], out: Path) -> tuple[Any, list[dict]]:
     """(the plan or its :class:`CampaignView`, the built-in rows with the external ones),
     sorted by run then controller (the built-in laws first)."""
-    externals = load_externals(out)
+    view, externals = view_of(plan, out)
     if not externals:
         return plan, rows
     by_run: dict[int, list[dict[str, Any]]] = {}
     for r in rows:
         by_run.setdefault(r['run'], []).append(r)
-    for k in by_run:
-        by_run[k] += [row_of(plan, e.name, k, out) for e in externals]
-    return CampaignView(plan, externals), [r for k in sorted(by_run) for r in by_run[k]]
+    return view, [r for k in sorted(by_run)
+                  for r in with_external(plan, externals, k, by_run[k], out)]
 
 
 def summary_extra(out: Path) -> dict[str, Any]:

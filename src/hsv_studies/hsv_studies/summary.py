@@ -23,43 +23,38 @@ from hsv_studies.chunks import Plan
 LABELS = {k: label for k, label, _ in COLUMNS}
 
 
-def _per_controller(rows: Sequence[dict[str, Any]], plan: Plan, c: str) -> dict[str, Any]:
-    mine = [r for r in rows if r['controller'] == c]
-    n = len(mine)
-    failed = sum(1 for r in mine if r['failed'])
-    outside = sum(1 for r in mine if not r['valid'])
-    peak = np.array([r['max_err_deg'] for r in mine])
-    worst = table.worst_row(mine) if n else None
+def _per_controller(cols: table.Columns, plan: Plan, c: str) -> dict[str, Any]:
+    n = cols.count(c)
+    failed = int(np.count_nonzero(cols.column(c, 'failed')))
+    outside = n - int(np.count_nonzero(cols.column(c, 'valid')))
+    peak = cols.column(c, 'max_err_deg')
+    worst = cols.worst(c) if n else None
     lo, hi = stats.clopper_pearson(failed, n)
     return {'runs': n,
-            'metrics': {k: stats.quantiles(np.array([r[k] for r in mine])) for k in METRIC_KEYS},
+            'metrics': {k: stats.quantiles(cols.column(c, k)) for k in METRIC_KEYS},
             'failures': {'count': failed, 'rate': failed / n if n else math.nan,
                          'ci95': [lo, hi]},
             'outside_fit_box': outside,
             'worst_run': {'run': worst['run'], 'max_err_deg': worst['max_err_deg'],
                           'values': {k: worst[k] for k in plan.parsed.keys}} if worst else None,
             'sensitivity': {k: dict(zip(('rho', 'p'), stats.spearman(
-                np.array([r[k] for r in mine], dtype=float), peak)))
-                for k in plan.parsed.keys if _numeric([r[k] for r in mine])}}
+                cols.column(c, k).astype(float), peak)))
+                for k in plan.parsed.keys if cols.real(c, k)}}
 
 
-def _numeric(values: list[Any]) -> bool:
-    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
-
-
-def summarise(plan: Plan, rows: Sequence[dict[str, Any]], extra: dict[str, Any] | None = None
+def summarise(plan: Plan, cols: table.Columns, extra: dict[str, Any] | None = None
               ) -> dict[str, Any]:
+    """The summary of the table's columns (:class:`hsv_studies.table.Columns`, collected as
+    runs.csv is written; ``Columns.of_rows`` for rows read back)."""
     out: dict[str, Any] = {'plan': plan.to_mapping(), 'runs': plan.runs,
                            'failure_error_deg': FAILURE_ERROR_DEG, 'tie_rel': TIE_REL,
-                           'controllers': {c: _per_controller(rows, plan, c)
+                           'controllers': {c: _per_controller(cols, plan, c)
                                            for c in plan.controllers},
                            'paired': {}}
     for a, b in itertools.combinations(plan.controllers, 2):
         pair = {}
         for k in METRIC_KEYS:
-            va = np.array([r[k] for r in rows if r['controller'] == a])
-            vb = np.array([r[k] for r in rows if r['controller'] == b])
-            p = stats.paired(va, vb, TIE_REL)
+            p = stats.paired(cols.column(a, k), cols.column(b, k), TIE_REL)
             pair[k] = {'n': p.n, 'mean_diff': p.mean_diff, 'ci95': list(p.ci),
                        'median_diff': p.median_diff, 'wilcoxon_p': p.wilcoxon_p,
                        f'{a}_wins': p.a_wins, f'{b}_wins': p.b_wins, 'ties': p.ties}

@@ -117,5 +117,115 @@ def worst_row(rows: Sequence[dict[str, Any]], controller: str | None = None) -> 
     """The row with the largest peak error max |e| (a non-finite one counts as the largest;
     the first of equals), among ``controller``'s rows or all of them."""
     mine = [r for r in rows if controller is None or r['controller'] == controller]
-    return max(mine, key=lambda r: r['max_err_deg'] if math.isfinite(r['max_err_deg'])
-               else math.inf)
+    return max(mine, key=peak_of)
+
+
+def peak_of(row: dict[str, Any]) -> float:
+    """The row's peak error max |e| as the worst row is chosen by it (non-finite: inf)."""
+    return row['max_err_deg'] if math.isfinite(row['max_err_deg']) else math.inf
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float))
+
+
+def _real(v: Any) -> bool:
+    return _number(v) and not isinstance(v, bool)
+
+
+class Columns:
+    """The table's columns as arrays, per controller in run order, collected row by row as the
+    table is written (:meth:`add`): what the summary, the figures and the worst-case search read,
+    without a dict per row (2 x 10^5 rows of dicts would be several hundred MB; these arrays are
+    about 8 B a value). Per controller: ``run``, ``failed``, ``valid``, every metric and every
+    drawn key (float64 when each value is a number, else the values as objects), and the row of
+    :func:`worst_row` (kept whole: its draw seeds the figures and the worst-case search)."""
+
+    BLOCK_ROWS = 1024       # rows of a controller held as dicts before they become arrays
+
+    def __init__(self, controllers: Sequence[str], keys: Sequence[str]) -> None:
+        self.controllers, self.keys = tuple(controllers), tuple(keys)
+        self._pending: dict[str, list[dict[str, Any]]] = {c: [] for c in self.controllers}
+        self._blocks: dict[str, dict[str, list[np.ndarray]]] = {
+            c: {col: [] for col in self._stored()} for c in self.controllers}
+        self._real = {c: dict.fromkeys(self.keys, True) for c in self.controllers}
+        self._numbers = {c: dict.fromkeys(self.keys, True) for c in self.controllers}
+        self._worst: dict[str, dict[str, Any]] = {}
+        self._done: dict[tuple[str, str], np.ndarray] = {}
+
+    @classmethod
+    def of_rows(cls, controllers: Sequence[str], keys: Sequence[str],
+                rows: Iterable[dict[str, Any]]) -> Columns:
+        cols = cls(controllers, keys)
+        for r in rows:
+            cols.add(r)
+        return cols
+
+    def _stored(self) -> tuple[str, ...]:
+        return ('run', 'failed', 'valid', *METRIC_KEYS, *self.keys)
+
+    def add(self, row: dict[str, Any]) -> None:
+        """One more row (rows come in the table's order; KeyError for another controller)."""
+        c = row['controller']
+        pending = self._pending[c]
+        pending.append(row)
+        worst = self._worst.get(c)
+        if worst is None or peak_of(row) > peak_of(worst):     # the first of equals stays
+            self._worst[c] = row
+        if len(pending) >= self.BLOCK_ROWS:
+            self._flush(c)
+
+    def _flush(self, c: str) -> None:
+        rows, blocks = self._pending[c], self._blocks[c]
+        if not rows:
+            return
+        self._done = {}
+        blocks['run'].append(np.array([r['run'] for r in rows], dtype=np.int64))
+        for col in ('failed', 'valid'):
+            blocks[col].append(np.array([bool(r[col]) for r in rows]))
+        for col in METRIC_KEYS:
+            blocks[col].append(np.array([r[col] for r in rows], dtype=float))
+        for k in self.keys:
+            values = [r[k] for r in rows]
+            self._real[c][k] = self._real[c][k] and all(_real(v) for v in values)
+            numbers = all(_number(v) for v in values)
+            self._numbers[c][k] = self._numbers[c][k] and numbers
+            blocks[k].append(np.array(values, dtype=float if numbers else object))
+        self._pending[c] = []
+
+    def column(self, controller: str, col: str) -> np.ndarray:
+        """``col`` of ``controller``'s rows in run order (a drawn key that is not a number in
+        every row: an object array)."""
+        self._flush(controller)
+        if (controller, col) not in self._done:
+            parts = self._blocks[controller][col]
+            if col in self.keys and not self._numbers[controller][col]:
+                parts = [p.astype(object) for p in parts]
+            self._done[controller, col] = np.concatenate(parts) if parts else \
+                np.array([], dtype=np.int64 if col == 'run' else float)
+        return self._done[controller, col]
+
+    def count(self, controller: str) -> int:
+        return len(self.column(controller, 'run'))
+
+    def real(self, controller: str, key: str) -> bool:
+        """Every value of drawn key ``key`` in ``controller``'s rows is a real number (not a
+        bool): its rank correlation with the peak error is defined."""
+        self._flush(controller)
+        return self._real[controller][key]
+
+    def numbers(self, key: str, controllers: Sequence[str]) -> bool:
+        """Every value of ``key`` in the rows of ``controllers`` is a number (bools count)."""
+        for c in controllers:
+            self._flush(c)
+        return all(self._numbers[c][key] for c in controllers)
+
+    def worst(self, controllers: Sequence[str] | str) -> dict[str, Any]:
+        """:func:`worst_row` of the rows of one controller or of several (the first of equals
+        in the table's order: run, then controller). ValueError without rows."""
+        names = [controllers] if isinstance(controllers, str) else list(controllers)
+        found = sorted(((self._worst[c]['run'], names.index(c)), self._worst[c])
+                       for c in names if c in self._worst)
+        if not found:
+            raise ValueError('no rows: no worst row')
+        return max((row for _, row in found), key=peak_of)

@@ -142,13 +142,13 @@ def test_ctrl_c_inside_a_compiled_kernel_is_an_interrupt(tmp_path, monkeypatch, 
     # A SIGINT that lands while numba's compiled batch calls back into Python comes out of the
     # dispatcher as SystemError("... returned a result with an exception set"), caused by the
     # KeyboardInterrupt (seen with a real Ctrl-C; test/test_campaign_faults.py sends one).
-    def interrupted_in_numba(key, runs, threads=None):
+    def interrupted_in_numba(plan, prep, threads=None):
         try:
             raise KeyboardInterrupt
         except KeyboardInterrupt as exc:
             raise SystemError('CPUDispatcher(<function run_batch>) returned a result with an '
                               'exception set') from exc
-    monkeypatch.setattr(campaign_exec, 'run_chunk', interrupted_in_numba)
+    monkeypatch.setattr(campaign_exec, 'run_prepared', interrupted_in_numba)
     out = tmp_path / 'c'
     capsys.readouterr()
     assert _main('--runs', '3', '--set', SHORT[0], '--out', str(out)) == 130

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from hsv_msgs_py.config import ConfigError
-from hsv_studies import campaign_plan, external, summary
+from hsv_studies import campaign_plan, external, summary, table
 from hsv_studies.chunks import STATUS_CONFIG
 from hsv_studies.external import STATUS_EXTERNAL_FAILED, External
 
@@ -86,7 +86,8 @@ def test_the_statistics_pair_an_external_controller_with_the_laws(plan, tmp_path
         _result(tmp_path, 'pd', k, outcome='complete', metrics=METRICS)
     rows = [external.row_of(plan, 'pd', k, tmp_path) | {'controller': 'adrc'} for k in range(3)]
     view, every = external.joined(plan, rows, tmp_path)
-    s = summary.summarise(view, every, external.summary_extra(tmp_path))
+    cols = table.Columns.of_rows(view.controllers, plan.parsed.keys, every)
+    s = summary.summarise(view, cols, external.summary_extra(tmp_path))
     assert list(s['controllers']) == ['adrc', 'pd']
     assert s['paired']['adrc - pd']['rms_err_deg']['ties'] == 1.0
     assert s['plan']['controllers'] == ['adrc', 'pd']
