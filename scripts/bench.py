@@ -238,7 +238,7 @@ def command_section(n: int) -> None:
         f'{stats([(b - a) / x for x in extra])}')
 
 
-def batch_section(n: int, kernel_us: float, steps: int) -> None:
+def batch_section(n: int, kernel_us: float, steps: int) -> float:
     import numba
 
     from hsv_bringup import loop as L
@@ -266,6 +266,7 @@ def batch_section(n: int, kernel_us: float, steps: int) -> None:
         f'({stats([runs / x for x in alln])} runs/s); parallel efficiency {stats(eff)}')
     say(f'  one-run kernel speed x cores would give {cores * 1e6 / (kernel_us * steps):.0f} '
         'runs/s')
+    return max(runs / x for x in alln)
 
 
 def tuning_section() -> None:
@@ -317,12 +318,12 @@ def compile_section() -> None:
 
 
 # -- 2. campaigns -----------------------------------------------------------------------------
-def campaign_section(n: int, kernel_us: float, steps: int) -> None:
+def campaign_section(n: int, kernel_us: float, steps: int, batch_loops_s: float | None) -> None:
     import numba
 
     from hsv_studies.campaign_plan import load_plan
     cores = numba.config.NUMBA_NUM_THREADS
-    walls = []
+    walls, engines = [], []
     for _ in range(n):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
@@ -330,6 +331,8 @@ def campaign_section(n: int, kernel_us: float, steps: int) -> None:
                             '--quiet', '--no-figures', '--out', f'{tmp}/c'], check=True,
                            capture_output=True)
             walls.append(time.perf_counter() - t0)
+            engines.append(json.loads(Path(f'{tmp}/c/summary.json').read_text())['timing']
+                           ['wall_s'])
             plan = load_plan(Path(f'{tmp}/c'))
             loops = plan.runs * len(plan.controllers)
             kept = sum(p.stat().st_size for p in Path(f'{tmp}/c/chunks').glob('*.npz')) / loops
@@ -341,6 +344,12 @@ def campaign_section(n: int, kernel_us: float, steps: int) -> None:
     say(f'in-process, whole command incl. imports, draws, table and summary: {stats(walls)} s = '
         f'{stats([loops / w for w in walls])} loops/s; one-run kernel speed x {cores} cores '
         f'would be {ideal:.0f} loops/s (ratio {stats([loops / w / ideal for w in walls])})')
+    engine = [loops / e for e in engines]
+    say(f'the runs alone (summary.json timing): {stats(engines)} s = {stats(engine)} loops/s; '
+        f'against the one-run kernel x {cores} cores {stats([e / ideal for e in engine])}'
+        + ('' if batch_loops_s is None else
+           f'; against the batch engine on {cores} threads (section 1, its best) '
+           f'{batch_loops_s:.0f} loops/s: {stats([e / batch_loops_s for e in engine])}'))
     say(f'kept per run and law: {kept:.0f} B in chunks/ (metrics accumulator, status, '
         f'{plan.windows}-window float32 envelope, draw), {row:.0f} B of runs.csv; 100 000 runs x '
         f'{laws} laws: {1e5 * laws * kept / 1e6:.0f} MB on disk, streamed chunk by chunk')
@@ -463,12 +472,12 @@ def main() -> int:
     n = args.repeat
     say(f'# scripts/bench.sh: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at '
         f'start, each figure {n}x as min / median')
-    ref = None
+    ref, batch_loops_s = None, None
     if 'loop' in only:
         ref = loop_section(n)
         writer_section(n)
         command_section(n)
-        batch_section(n, ref['kernel_us'], ref['steps'])
+        batch_loops_s = batch_section(n, ref['kernel_us'], ref['steps'])
         tuning_section()
         compile_section()
     elif 'writer' in only:
@@ -478,7 +487,7 @@ def main() -> int:
             from hsv_bringup.scenario import load_scenario
             ref = {'kernel_us': KERNEL_US_REFERENCE,
                    'steps': steps_of(load_scenario(LOOP_SCENARIO))}
-        campaign_section(n, ref['kernel_us'], ref['steps'])
+        campaign_section(n, ref['kernel_us'], ref['steps'], batch_loops_s)
     if 'dask' in only:
         dask_section(n)
     if 'graph' in only:

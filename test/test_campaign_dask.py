@@ -19,12 +19,11 @@ import cloudpickle
 import pytest
 
 from hsv_bringup.supervisor import Supervisor
+from hsv_testing.dask import WORKER, start_scheduler
 
 # The helpers below run on the scheduler and the workers, where this module is not
 # importable: Dask sends them by value.
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
-DASK = [sys.executable, '-m', 'distributed.cli.dask_scheduler']
-WORKER = [sys.executable, '-m', 'distributed.cli.dask_worker']
 pytestmark = pytest.mark.slow
 
 
@@ -44,17 +43,10 @@ def _listening_tcp() -> dict[int, str]:
 @pytest.fixture(scope='module')
 def cluster(tmp_path_factory):
     d = tmp_path_factory.mktemp('dask')
-    sched_file = d / 'scheduler.json'
     with Supervisor(log_dir=d) as sup:
         # Each server also runs an HTTP endpoint (metrics, and the dashboard if enabled): it
         # must be told 127.0.0.1 too, --no-dashboard alone leaves it on 0.0.0.0.
-        sched = sup.start('scheduler', [*DASK, '--host', '127.0.0.1', '--port', '0',
-                                        '--dashboard-address', '127.0.0.1:0',
-                                        '--scheduler-file', str(sched_file)])
-        deadline = time.monotonic() + 60
-        while not sched_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        address = json.loads(sched_file.read_text())['address']
+        sched, address = start_scheduler(sup, d)
         workers = [sup.start(f'worker{i}', [*WORKER, address, '--nthreads', '1', '--no-nanny',
                                             '--host', '127.0.0.1',
                                             '--dashboard-address', '127.0.0.1:0',
@@ -190,14 +182,7 @@ def test_a_worker_that_joins_later_gets_the_plan(tmp_path):
     args = ['--nthreads', '1', '--no-nanny', '--host', '127.0.0.1', '--dashboard-address',
             '127.0.0.1:0']
     with Supervisor(log_dir=tmp_path) as sup:
-        sched_file = tmp_path / 'scheduler.json'
-        sup.start('scheduler', [*DASK, '--host', '127.0.0.1', '--port', '0',
-                                '--dashboard-address', '127.0.0.1:0',
-                                '--scheduler-file', str(sched_file)])
-        deadline = time.monotonic() + 60
-        while not sched_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        address = json.loads(sched_file.read_text())['address']
+        _sched, address = start_scheduler(sup, tmp_path)
         sup.start('first', [*WORKER, address, *args, '--name', 'first'])
         with Client(address, timeout='30s') as c:
             c.wait_for_workers(1, timeout=60)

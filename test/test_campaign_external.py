@@ -209,18 +209,10 @@ def test_ctrl_c_stops_every_graph_and_the_printed_command_completes(tmp_path):
 def test_external_runs_on_dask_workers(tmp_path):
     """One worker with two threads on 127.0.0.1: each task runs a graph in its own domain and
     sends the run directory back; the rows are the same as in this process."""
-    dask = [sys.executable, '-m', 'distributed.cli.dask_scheduler']
-    worker = [sys.executable, '-m', 'distributed.cli.dask_worker']
-    sched_file = tmp_path / 'scheduler.json'
+    from hsv_testing.dask import WORKER, start_scheduler
     with Supervisor(log_dir=tmp_path) as sup:
-        sup.start('scheduler', [*dask, '--host', '127.0.0.1', '--port', '0',
-                                '--dashboard-address', '127.0.0.1:0',
-                                '--scheduler-file', str(sched_file)])
-        deadline = time.monotonic() + 60
-        while not sched_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        address = json.loads(sched_file.read_text())['address']
-        sup.start('worker', [*worker, address, '--nthreads', '2', '--no-nanny', '--host',
+        _sched, address = start_scheduler(sup, tmp_path)
+        sup.start('worker', [*WORKER, address, '--nthreads', '2', '--no-nanny', '--host',
                              '127.0.0.1', '--dashboard-address', '127.0.0.1:0'],
                   env={'PYTHONPATH': _env()['PYTHONPATH']})
         out = tmp_path / 'c'

@@ -60,7 +60,8 @@ MIN_REAL_TIME_FACTOR = 0.5
 END_MARGIN_S = 10.0
 TIMEOUT_ALLOWED = '1 .. 86400 s'
 # A user's node that exits with an error may still have sent the final command: the recorder
-# then completes within moments (it only closes the bag).
+# then completes within moments (it only closes the bag). After a complete run the user's node
+# has as long to see hsv/run/end and exit by itself before it is stopped.
 EXIT_GRACE_S = 2.0
 PLANT_STARTED = 'all nodes ready'       # the plant's log line when it publishes sample 0
 PLANT_WAITING = 'waiting for: '         # ... and its line every 5 s until then
@@ -123,6 +124,11 @@ class ExternalGraphRun(GraphRun):
             stop_signals.check()
             rc, seen = self.read_status(sup, recorder, seen)
             if rc is not None:
+                if rc == 0:                  # the user's node gets the end message and leaves
+                    deadline = time.monotonic() + EXIT_GRACE_S
+                    while ext.returncode is None and time.monotonic() < deadline:
+                        stop_signals.check()
+                        time.sleep(0.05)
                 self.external_exit = ext.returncode
                 if rc == 0:
                     return 0
