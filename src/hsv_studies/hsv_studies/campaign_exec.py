@@ -152,8 +152,7 @@ def run_dask(plan: Plan, chunks: list[list[int]], on_result: Callable[[dict], No
     from hsv_studies.dask_plan import PlanPlugin, run_chunk_of
 
     plugin = PlanPlugin(plan.key())
-    futures: list[Any] = []
-    pending: dict[str, Any] = {}
+    pending: dict[str, Any] = {}             # the chunks not yet saved, by task key
     try:
         try:
             client.register_plugin(plugin)
@@ -163,10 +162,9 @@ def run_dask(plan: Plan, chunks: list[list[int]], on_result: Callable[[dict], No
             reason = ' '.join(str(exc).split()) or type(exc).__name__
             raise CampaignError(f'a Dask worker cannot take the plan: {reason} (every worker '
                                 'must run this version of the project)') from None
-        futures = [client.submit(run_chunk_of, plugin.name, runs, threads, pure=False)
-                   for runs in chunks]
-        pending = {f.key: f for f in futures}
-        futures = []                         # (as_completed holds the unfinished ones)
+        for runs in chunks:
+            fut = client.submit(run_chunk_of, plugin.name, runs, threads, pure=False)
+            pending[fut.key] = fut
         for fut in as_completed(list(pending.values())):
             try:
                 res = fut.result()
@@ -176,7 +174,7 @@ def run_dask(plan: Plan, chunks: list[list[int]], on_result: Callable[[dict], No
             del pending[fut.key]             # saved: the cluster need not keep it (memory
             fut.release()                    # flat in the number of chunks)
     finally:
-        client.cancel([*futures, *pending.values()])
+        client.cancel(list(pending.values()))
         # Best effort: the scheduler may be gone, a worker may lack the plugin (KeyError);
         # neither must hide how the campaign ended.
         with contextlib.suppress(Exception):

@@ -79,6 +79,14 @@ def _copy_plan(src, dst):
     return campaign_plan.load_plan(dst)
 
 
+def _copy_campaign(src, dst):
+    """The plan and every chunk of the campaign in ``src``, in a new ``dst``."""
+    plan = _copy_plan(src, dst)
+    for p in R.chunk_paths(src):
+        (dst / campaign_plan.CHUNK_DIR / p.name).write_bytes(p.read_bytes())
+    return plan
+
+
 def _without_timing(path):
     s = json.loads(path.read_text())
     s.pop('timing')
@@ -173,9 +181,7 @@ def test_each_chunk_is_read_once_and_one_is_held_at_a_time(small, monkeypatch):
 def test_external_rows_join_each_run_as_the_chunks_stream(small, tmp_path):
     plan = campaign_plan.load_plan(small)
     d = tmp_path / 'ext'
-    _copy_plan(small, d)
-    for p in R.chunk_paths(small):
-        (d / campaign_plan.CHUNK_DIR / p.name).write_bytes(p.read_bytes())
+    _copy_campaign(small, d)
     external.save_externals(d, (external.External('pd', 'python n.py'),))
     metrics = {'rms_err_deg': 0.1, 'max_err_deg': 99.0, 'iae_deg_s': 0.3, 'ise_deg2_s': 0.4,
                'itae_deg_s2': 0.5, 'energy_deg2_s': 0.6, 'fin_tv_deg': 0.7, 'sat_duty': 0.0,
@@ -244,9 +250,7 @@ def test_envelope_bands_are_numpys_over_the_whole_array():
 def test_the_figures_of_a_streamed_campaign(small, tmp_path):
     plan = campaign_plan.load_plan(small)
     d = tmp_path / 'fig'
-    _copy_plan(small, d)
-    for p in R.chunk_paths(small):
-        (d / campaign_plan.CHUNK_DIR / p.name).write_bytes(p.read_bytes())
+    _copy_campaign(small, d)
     _, cols, env = R.write_table(plan, d)
     names = R.write_figures(plan, cols, env, d)
     assert all((d / 'figures' / f'{n}.png').stat().st_size > 0 for n in names)
