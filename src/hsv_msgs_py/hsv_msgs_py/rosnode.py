@@ -30,6 +30,7 @@ from rclpy.parameter import Parameter
 from hsv_msgs_py import config as C
 from hsv_msgs_py import status, stop_signals
 from hsv_msgs_py import topics as T
+from hsv_msgs_py.exit_deadline import ExitDeadline
 from hsv_msgs_py.status import (  # noqa: F401
     EXIT_CONFIG,
     EXIT_FAILED,
@@ -40,9 +41,14 @@ from hsv_msgs_py.status import (  # noqa: F401
 )
 
 SPIN_PERIOD_S = 0.1   # longest wait of the spin loop for an event: bounds how late a stop is seen
-# A stop still running this long (past the supervisor's SIGINT wait, before its SIGKILL) dumps
-# its threads' stacks to the log.
+# A node's close (a recorder closing its bag) still running this long (past the supervisor's
+# SIGINT wait, before its SIGKILL) dumps its threads' stacks to the log.
 STOP_STALL_DUMP_S = 6.0
+# The ROS teardown after it (executor, node, context; the work is closed): a stall dumps the
+# stacks after TEARDOWN_DUMP_S and ends the process with its exit code after TEARDOWN_EXIT_S,
+# within the supervisor's SIGINT wait (hsv_bringup.supervisor.SIGINT_TIMEOUT_S = 5 s).
+TEARDOWN_DUMP_S = 2.0
+TEARDOWN_EXIT_S = 3.0
 
 
 class NodeFailure(RuntimeError):
@@ -314,9 +320,11 @@ def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
     (:mod:`hsv_msgs_py.stop_signals`; rclpy's own handlers are not installed, they would shut
     the context down from another thread while a callback still publishes on it), the spin loop
     sees it between events, then the node closes (a recorder its bag) and logs its last line
-    while ROS still runs, then the node and its publishers are destroyed, then the context is
-    shut down. The executor is driven with ``spin_once`` so that the flag,
-    :attr:`HsvNode.failure` and :attr:`HsvNode.finished` are seen between events. Returns the
+    while ROS still runs, a failure's one-line error is printed, then the node is detached
+    from the executor and destroyed with its publishers, then the context is shut down (that
+    teardown under an exit deadline: :func:`_teardown`). The executor is driven with
+    ``spin_once`` so that the flag, :attr:`HsvNode.failure` and :attr:`HsvNode.finished` are
+    seen between events. Returns the
     exit code: 0 on a stop signal or when the node finished, the failure's code (one-line error
     on stderr) otherwise.
     """
@@ -340,6 +348,7 @@ def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
     node = None
     executor = None
     failure: NodeFailure | None = None
+    crashed = True   # until the spin ends by one of the ways below (else: a traceback, exit 1)
     try:
         node = factory()
         name = node.get_name()
@@ -351,50 +360,71 @@ def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
             node.poll()
         failure = node.failure
+        crashed = False
     except ExternalShutdownException:   # rclpy.shutdown() called by a callback
-        pass
+        crashed = False
     except NodeFailure as exc:
         failure = exc
+        crashed = False
     except (C.ConfigError, ValueError) as exc:   # building the node's core from its config
         failure = NodeFailure(_first_line(exc), EXIT_CONFIG)
+        crashed = False
     finally:
-        _stop(node, executor)
-    if failure is None:
-        return EXIT_OK
+        stop_signals.ignore()
+        _close(node)
+        code = EXIT_FAILED if crashed else failure.code if failure is not None else EXIT_OK
+        if failure is not None:   # said before the teardown: a stalled one cannot swallow it
+            if node is None:
+                name = _node_name(args, name)
+            print(f'{name}: error: {failure}', file=sys.stderr, flush=True)
+            status.report('failed', reason=str(failure), code=failure.code)
+        _teardown(node, executor, code)
+    return code
+
+
+def _close(node: HsvNode | None) -> None:
+    """Close the node's work (a recorder its bag) and log its last line while ROS still runs.
+
+    Stop signals are ignored from here on (the caller does it first): stopping is under way,
+    and a node run as a program (``python -m``) then exits 0 even when a supervisor's SIGINT
+    reaches it during the interpreter's teardown (which puts Python-level handlers back to the
+    default, fatal action). A close that stalls (seen once under full CPU load) dumps every
+    thread's stack to the log after STOP_STALL_DUMP_S, so the stall names its place.
+    """
     if node is None:
-        name = _node_name(args, name)
-    print(f'{name}: error: {failure}', file=sys.stderr, flush=True)
-    status.report('failed', reason=str(failure), code=failure.code)
-    return failure.code
-
-
-def _stop(node: HsvNode | None, executor: Any) -> None:
-    """Close the node, then destroy it, then shut ROS down: no callback runs and nothing logs
-    through ROS once its context is gone. Stop signals are ignored from here on: stopping is
-    under way, and a node run as a program (``python -m``) then exits 0 even when a
-    supervisor's SIGINT reaches it during the interpreter's teardown (which puts Python-level
-    handlers back to the default, fatal action)."""
-    stop_signals.ignore()
-    # A stop that stalls (seen once under full CPU load: the process outlived the supervisor's
-    # SIGINT and SIGTERM waits) prints every thread's stack to the log, so the stall names its
-    # place; cancelled once ROS is shut down.
+        return
     faulthandler.dump_traceback_later(STOP_STALL_DUMP_S)
     try:
-        if node is not None:
-            why = stop_signals.received()
-            node.get_logger().info('stopping: ' + ('failed' if node.failure else
-                                                   'finished' if node.finished else
-                                                   why or 'shut down'))
-            node.close()
+        why = stop_signals.received()
+        node.get_logger().info('stopping: ' + ('failed' if node.failure else
+                                               'finished' if node.finished else
+                                               why or 'shut down'))
+        node.close()
     finally:
-        try:
-            if executor is not None:
-                executor.shutdown(timeout_sec=0)
+        faulthandler.cancel_dump_traceback_later()
+
+
+def _teardown(node: HsvNode | None, executor: Any, code: int) -> None:
+    """Detach and destroy the node, then shut ROS down: no callback runs and nothing logs
+    through ROS once its context is gone.
+
+    The node's work is closed by now, so a teardown stalled in the middleware (seen under full
+    CPU load: inside ``destroy_node``, the interpreter lock held) must not turn a complete run
+    into a SIGKILLed one: an :class:`ExitDeadline` dumps the stacks after TEARDOWN_DUMP_S and
+    ends the process with ``code`` after TEARDOWN_EXIT_S, both within the supervisor's SIGINT
+    wait.
+    """
+    deadline = ExitDeadline(TEARDOWN_DUMP_S, TEARDOWN_EXIT_S, code)
+    try:
+        if executor is not None:
             if node is not None:
-                node.destroy_node()
-        finally:
-            rclpy.try_shutdown()
-            faulthandler.cancel_dump_traceback_later()
+                executor.remove_node(node)
+            executor.shutdown(timeout_sec=0)
+        if node is not None:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+        deadline.cancel()
 
 
 def _node_name(args: Sequence[str] | None, default: str) -> str:
