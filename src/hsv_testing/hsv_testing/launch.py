@@ -138,7 +138,11 @@ class RosProbe:
         self._context = rclpy.Context()
         rclpy.init(context=self._context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node: Node = rclpy.create_node(node_name, context=self._context)
+        # No /rosout publisher: the probe logs nothing through ROS, and its node's teardown
+        # then has no part in rcl's process-wide rosout logger map (the test process holds
+        # several contexts over its life; a probe's destroy_node once segfaulted in CI).
+        self.node: Node = rclpy.create_node(node_name, context=self._context,
+                                            enable_rosout=False)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._recorders: dict[str, TopicRecorder] = {}
@@ -211,6 +215,7 @@ class RosProbe:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=SPIN_PERIOD_S + DEFAULT_TIMEOUT_S)
+        self._executor.remove_node(self.node)
         self._executor.shutdown(timeout_sec=0)
         self.node.destroy_node()
         self._context.try_shutdown()
