@@ -10,6 +10,12 @@ Roles:
   chatty <n_lines> <exit_code>
                              prints ``line <i>`` n_lines times, then exits with exit_code
                              (a negative exit_code: sleeps instead, until killed).
+  stopper <ending>           an HsvNode under hsv_msgs_py.rosnode.run_node that ends at once:
+                             ``finish`` (its job done), ``fail`` (NodeFailure 'boom', code 3),
+                             ``close-raises`` (its close raises), ``teardown-stalls`` (its
+                             destroy_node sleeps 30 s in C holding the GIL, as Fast DDS once
+                             stalled there), ``fail-teardown-stalls`` (both of the last two
+                             that apply: fails, then stalls).
 """
 from __future__ import annotations
 
@@ -66,6 +72,31 @@ def chatty(n_lines: int, exit_code: int) -> int:
     return exit_code
 
 
+def stopper(ending: str) -> int:
+    import ctypes
+
+    from hsv_msgs_py.rosnode import HsvNode, run_node
+
+    class Stopper(HsvNode):
+        def __init__(self) -> None:
+            super().__init__('stopper')
+            if ending.startswith('fail'):
+                self.fail('boom', 3)
+            else:
+                self.finish()
+
+        def close(self) -> None:
+            if ending == 'close-raises':
+                raise RuntimeError('close broke')
+
+        def destroy_node(self) -> None:
+            if ending.endswith('teardown-stalls'):
+                ctypes.PyDLL('libc.so.6').sleep(30)   # a C call that keeps the GIL
+            super().destroy_node()
+
+    return run_node(Stopper, [sys.argv[0]], 'stopper')
+
+
 if __name__ == '__main__':
     role, args = sys.argv[1], sys.argv[2:]
     if role == 'talker':
@@ -74,4 +105,6 @@ if __name__ == '__main__':
         sys.exit(stubborn())
     elif role == 'chatty':
         sys.exit(chatty(int(args[0]), int(args[1])))
+    elif role == 'stopper':
+        sys.exit(stopper(args[0]))
     sys.exit(f'unknown role {role!r}')

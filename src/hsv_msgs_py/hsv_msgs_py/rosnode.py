@@ -324,9 +324,8 @@ def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
     from the executor and destroyed with its publishers, then the context is shut down (that
     teardown under an exit deadline: :func:`_teardown`). The executor is driven with
     ``spin_once`` so that the flag, :attr:`HsvNode.failure` and :attr:`HsvNode.finished` are
-    seen between events. Returns the
-    exit code: 0 on a stop signal or when the node finished, the failure's code (one-line error
-    on stderr) otherwise.
+    seen between events. Returns the exit code: 0 on a stop signal or when the node finished,
+    the failure's code (one-line error on stderr) otherwise.
     """
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -371,14 +370,19 @@ def run_node(factory: Callable[..., HsvNode], args: Sequence[str] | None = None,
         crashed = False
     finally:
         stop_signals.ignore()
-        _close(node)
-        code = EXIT_FAILED if crashed else failure.code if failure is not None else EXIT_OK
-        if failure is not None:   # said before the teardown: a stalled one cannot swallow it
-            if node is None:
-                name = _node_name(args, name)
-            print(f'{name}: error: {failure}', file=sys.stderr, flush=True)
-            status.report('failed', reason=str(failure), code=failure.code)
-        _teardown(node, executor, code)
+        closed = False
+        try:
+            _close(node)
+            closed = True
+        finally:   # a close that raised is a crash too, and ROS still comes down
+            code = (EXIT_FAILED if crashed or not closed else
+                    failure.code if failure is not None else EXIT_OK)
+            if failure is not None:   # said before the teardown: a stalled one cannot eat it
+                if node is None:
+                    name = _node_name(args, name)
+                print(f'{name}: error: {failure}', file=sys.stderr, flush=True)
+                status.report('failed', reason=str(failure), code=failure.code)
+            _teardown(node, executor, code)
     return code
 
 
