@@ -277,16 +277,14 @@ def state_derivative(t_s, speed, theta, omega, phi, h, fin_act, fin_in, p):
     here) and ``fin_in`` the command driving it. On a bad state (not finite, V <= 0, h outside
     the atmosphere) the derivative is zero and the status says why.
     """
-    status = state_status(speed, theta, omega, phi, h, fin_act, fin_in, p)
-    if status != STATUS_OK:
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, status
-    fr = forces_at(speed, theta, h, density_kgpm3(h), disturbance_moment_nm(t_s, p), p)
-    return derivative_with(fr, speed, theta, omega, phi, fin_act, fin_in, p)
+    return _stage(speed, theta, omega, phi, h, fin_act, fin_in, disturbance_moment_nm(t_s, p),
+                  p)
 
 
 @njit
-def _stage(t, v, th, w, ph, al, dl, u, moment_nm, p):
-    """One RK4 stage: eq. (1) at a point, M_gz(t) given (stages 2 and 3 share their time)."""
+def _stage(v, th, w, ph, al, dl, u, moment_nm, p):
+    """:func:`state_derivative` with M_gz(t) given: an RK4 stage (stages 2 and 3 share their
+    time, so their M_gz)."""
     status = state_status(v, th, w, ph, al, dl, u, p)
     if status != STATUS_OK:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, status
@@ -305,18 +303,18 @@ def _rk4(t, v, th, w, ph, al, dl, h, u0, um, u1, p, fr0, have_fr0):
         else:
             a1, b1, c1, d1, e1, g1, s1 = derivative_with(fr0, v, th, w, ph, dl, u0, p)
     else:
-        a1, b1, c1, d1, e1, g1, s1 = _stage(t, v, th, w, ph, al, dl, u0,
+        a1, b1, c1, d1, e1, g1, s1 = _stage(v, th, w, ph, al, dl, u0,
                                             disturbance_moment_nm(t, p), p)
     hh = 0.5 * h
     m_half = disturbance_moment_nm(t + hh, p)
     a2, b2, c2, d2, e2, g2, s2 = _stage(
-        t + hh, v + hh * a1, th + hh * b1, w + hh * c1, ph + hh * d1, al + hh * e1,
+        v + hh * a1, th + hh * b1, w + hh * c1, ph + hh * d1, al + hh * e1,
         dl + hh * g1, um, m_half, p)
     a3, b3, c3, d3, e3, g3, s3 = _stage(
-        t + hh, v + hh * a2, th + hh * b2, w + hh * c2, ph + hh * d2, al + hh * e2,
+        v + hh * a2, th + hh * b2, w + hh * c2, ph + hh * d2, al + hh * e2,
         dl + hh * g2, um, m_half, p)
     a4, b4, c4, d4, e4, g4, s4 = _stage(
-        t + h, v + h * a3, th + h * b3, w + h * c3, ph + h * d3, al + h * e3, dl + h * g3,
+        v + h * a3, th + h * b3, w + h * c3, ph + h * d3, al + h * e3, dl + h * g3,
         u1, disturbance_moment_nm(t + h, p), p)
     h6 = h / 6.0
     return (v + h6 * (a1 + 2.0 * (a2 + a3) + a4), th + h6 * (b1 + 2.0 * (b2 + b3) + b4),

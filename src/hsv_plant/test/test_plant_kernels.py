@@ -262,7 +262,7 @@ def _():
 
 @cases('_stage')
 def _():
-    return [(label, (*args[:-1], K.disturbance_moment_nm(args[0], args[-1]), args[-1]), check)
+    return [(label, (*args[1:-1], K.disturbance_moment_nm(args[0], args[-1]), args[-1]), check)
             for label, args, check in CASES['state_derivative']()]
 
 
